@@ -1,0 +1,13 @@
+"""stratopt: stratified geometric manipulation planning with fingertip relocations.
+
+An implementation of Harmati, Lantos and Payandeh, *On fitted stratified and
+semi-stratified geometric manipulation planning with fingertip relocations* [HLP]_,
+on Pinocchio (kinematics) and CasADi (symbolic vector fields, optimisation).
+"""
+
+from stratopt.errors import StratoptError
+from stratopt.strata.driftless import DriftlessSystem
+
+__version__ = "0.1.0"
+
+__all__ = ["StratoptError", "DriftlessSystem", "__version__"]
