@@ -54,6 +54,8 @@ class Finger:
         Positions of those joints in ``q``.
     idx_v : ndarray of int, shape (n_i,)
         Positions of those joints in the velocity vector (equal to idx_q for revolute joints).
+    revolute : ndarray of bool, shape (n_i,)
+        Which joints are revolute (their angle is defined modulo 2 pi).
     """
 
     index: int
@@ -63,6 +65,7 @@ class Finger:
     joint_ids: tuple[int, ...]
     idx_q: np.ndarray
     idx_v: np.ndarray
+    revolute: np.ndarray
 
     @property
     def n_joints(self) -> int:
@@ -133,6 +136,7 @@ class Hand:
                     joint_ids=tuple(chain),
                     idx_q=np.array([model.joints[j].idx_q for j in chain], dtype=int),
                     idx_v=np.array([model.joints[j].idx_v for j in chain], dtype=int),
+                    revolute=np.array([model.joints[j].shortname().startswith("JointModelR") for j in chain]),
                 )
             )
         self.fingers: tuple[Finger, ...] = tuple(fingers)
@@ -350,7 +354,9 @@ class Hand:
                 break
             JJt = J @ J.T + damping * np.eye(3)
             dq = -J.T @ np.linalg.solve(JJt, r)
-            if J.shape[1] > 3:
+            if J.shape[1] > 3 and np.linalg.norm(r) > 1e-8:
+                # posture term in the null space; dropped for the final Newton polish,
+                # where its second-order effect would stall convergence below 1e-8
                 N = np.eye(J.shape[1]) - J.T @ np.linalg.solve(JJt, J)
                 dq = dq + 0.5 * N @ (null_target[f.idx_q] - q[f.idx_q])
             step = 1.0
@@ -363,9 +369,13 @@ class Hand:
                     break
                 step *= 0.5
             q = q_try
-        else:
-            r, _ = self._finger_residual(f, q, target)
         r, _ = self._finger_residual(f, q, target)
+        # a revolute angle outside its limits may have a copy q +- 2 pi inside them
+        for k, (iq, rev) in enumerate(zip(f.idx_q, f.revolute)):
+            if rev:
+                for shift in (-2 * np.pi, 2 * np.pi):
+                    if not lo[k] <= q[iq] <= hi[k] and lo[k] <= q[iq] + shift <= hi[k]:
+                        q[iq] += shift
         if np.linalg.norm(r) >= tol * 10:
             raise IKError(f"finger {i}: no IK solution reaching {target} (residual {np.linalg.norm(r):.2e}) from the given start")
         if respect_limits and (np.any(q[f.idx_q] < lo - 1e-12) or np.any(q[f.idx_q] > hi + 1e-12)):
