@@ -8,8 +8,10 @@ from the description itself.
 
 Geometry written for every finger: a cylinder along each link (from a joint to the
 next joint or to the tip), a sphere at every joint and a sphere at the fingertip
-(together a capsule chain), both as ``<visual>`` and ``<collision>``; the palm gets a
-mount (short cylinder) under each finger base.  Lengths in the model's unit (the
+(together a capsule chain), as ``<visual>`` and ``<collision>``, except next to the
+fingertip: the fingertip sphere is visual only and the distal link's collision
+cylinder stops ``tip_exclusion`` short of the tip (the tip touches the object by
+design).  The palm gets a mount (short cylinder) under each finger base.  Lengths in the model's unit (the
 paper's hand: unit links), angles in radians.
 """
 
@@ -80,6 +82,11 @@ class HandSpec:
         Radii of the link cylinders, the fingertip sphere and the joint spheres.
     mount_radius, mount_height : float
         Palm mount (cylinder) under each finger base.
+    tip_exclusion : float
+        Length of the distal link, next to the fingertip, left out of the *collision*
+        geometry: the fingertip touches the object by design (a point contact at the
+        tip frame), so link-to-object clearance is measured on the rest of the finger.
+        The fingertip sphere is visual only for the same reason.
     """
 
     name: str
@@ -89,6 +96,7 @@ class HandSpec:
     joint_radius: float = 0.05
     mount_radius: float = 0.1
     mount_height: float = 0.1
+    tip_exclusion: float = 0.1
     colors: dict = field(default_factory=lambda: {"link": (0.55, 0.6, 0.7, 1.0), "tip": (0.9, 0.35, 0.2, 1.0)})
 
 
@@ -148,10 +156,13 @@ def _geometry_block(tag: str, origin: np.ndarray, geom: str, material: str | Non
     return f"    <{tag}>{_origin(origin)}<geometry>{geom}</geometry>{mat}</{tag}>"
 
 
-def _link(name: str, shapes: Sequence[tuple[np.ndarray, str, str]]) -> str:
+def _link(name: str, shapes: Sequence[tuple]) -> str:
+    """A link; each shape is (origin, geometry, material[, tags]) with tags ("visual", "collision")."""
     lines = [f"  <link name={quoteattr(name)}>"]
-    for origin, geom, material in shapes:
-        for tag in ("visual", "collision"):
+    for shape in shapes:
+        origin, geom, material = shape[:3]
+        tags = shape[3] if len(shape) > 3 else ("visual", "collision")
+        for tag in tags:
             lines.append(_geometry_block(tag, origin, geom, material))
     lines.append('    <inertial><mass value="0.1"/><inertia ixx="1e-4" ixy="0" ixz="0" iyy="1e-4" iyz="0" izz="1e-4"/></inertial>')
     lines.append("  </link>")
@@ -206,9 +217,16 @@ def hand_urdf(spec: HandSpec) -> str:
             a, b = np.zeros(3), nxt[:3, 3]
             length = float(np.linalg.norm(b - a))
             if length > 1e-9:
-                shapes.append(
-                    (_segment_origin(a, b), f'<cylinder radius="{_f(spec.link_radius)}" length="{_f(length)}"/>', "link")
-                )
+                cyl = f'<cylinder radius="{_f(spec.link_radius)}" length="{_f(length)}"/>'
+                if j < n or spec.tip_exclusion <= 0:
+                    shapes.append((_segment_origin(a, b), cyl, "link"))
+                else:  # distal link: full visual, collision stops tip_exclusion short of the tip
+                    shapes.append((_segment_origin(a, b), cyl, "link", ("visual",)))
+                    keep = length - spec.tip_exclusion
+                    if keep > 1e-9:
+                        b2 = a + (b - a) * (keep / length)
+                        short = f'<cylinder radius="{_f(spec.link_radius)}" length="{_f(keep)}"/>'
+                        shapes.append((_segment_origin(a, b2), short, "link", ("collision",)))
             out.append(_link(link, shapes))
             out.append(
                 f'  <joint name="finger{i}_joint{j}" type="revolute">\n'
@@ -220,7 +238,7 @@ def hand_urdf(spec: HandSpec) -> str:
             )
             parent = link
         tip = f"finger{i}_tip"
-        out.append(_link(tip, [(np.eye(4), f'<sphere radius="{_f(spec.tip_radius)}"/>', "tip")]))
+        out.append(_link(tip, [(np.eye(4), f'<sphere radius="{_f(spec.tip_radius)}"/>', "tip", ("visual",))]))
         out.append(
             f'  <joint name="finger{i}_tip_joint" type="fixed">\n'
             f'    <parent link="{parent}"/><child link="{tip}"/>\n'

@@ -40,10 +40,15 @@ def test_urdf_has_link_and_tip_geometry():
     gm = pin.buildGeomFromUrdfString(pin.buildModelFromXML(text), text, pin.GeometryType.COLLISION)
     names = [g.name for g in gm.geometryObjects]
     # a sphere at each of the 3 joints, a cylinder along each of the 2 unit links
-    # (joints 1 and 2 coincide, so link 1 has no length), a tip sphere, four palm mounts
+    # (joints 1 and 2 coincide, so link 1 has no length), four palm mounts; the tip
+    # sphere is visual only and the distal cylinder stops tip_exclusion short of the tip
     assert sum(n.startswith("finger1_link") for n in names) == 5
-    assert sum(n.startswith("finger1_tip") for n in names) == 1
+    assert sum(n.startswith("finger1_tip") for n in names) == 0
     assert sum(n.startswith("palm") for n in names) == 4
+    vis = pin.buildGeomFromUrdfString(pin.buildModelFromXML(text), text, pin.GeometryType.VISUAL)
+    assert sum(g.name.startswith("finger1_tip") for g in vis.geometryObjects) == 1
+    distal = [g for g in gm.geometryObjects if g.name.startswith("finger1_link3") and hasattr(g.geometry, "halfLength")]
+    assert len(distal) == 1 and 2 * distal[0].geometry.halfLength == pytest.approx(0.9)
 
 
 def test_fk_of_all_fingers_matches_closed_form(paper_hand, rng):
