@@ -7,9 +7,9 @@ on Pinocchio (kinematics) and CasADi (symbolic vector fields, optimisation).
 
 from stratopt.errors import StratoptError
 from stratopt.strata.driftless import DriftlessSystem
-from stratopt.planning import FlowSequence, FlowStep, plan_lafferriere_sussmann
+from stratopt.planning import FlowSequence, FlowStep, plan_lafferriere_sussmann, plan_stratified
 
 __version__ = "0.1.0"
 
 __all__ = ["StratoptError", "DriftlessSystem", "__version__"]
-__all__ += ["FlowSequence", "FlowStep", "plan_lafferriere_sussmann"]
+__all__ += ["FlowSequence", "FlowStep", "plan_lafferriere_sussmann", "plan_stratified"]

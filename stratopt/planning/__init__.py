@@ -3,6 +3,7 @@
 from stratopt.planning.flows import FlowSequence, FlowStep, IterationReport
 from stratopt.planning.free_nilpotent import FreeNilpotentAlgebra
 from stratopt.planning.lafferriere_sussmann import Extension, extend_system, plan_lafferriere_sussmann
+from stratopt.planning.stratified import plan_stratified
 
 __all__ = [
     "FlowSequence",
@@ -12,4 +13,5 @@ __all__ = [
     "Extension",
     "extend_system",
     "plan_lafferriere_sussmann",
+    "plan_stratified",
 ]
