@@ -53,7 +53,7 @@ def diagonal_contacts(surface: Surface, R_palm_object=None, p_palm_object=None,
         d = d / np.linalg.norm(d)
         g = lambda s: float(surface.implicit_value(R.T @ (s * d - p_o)))  # noqa: E731
         grid = np.linspace(0.0, smax, 400)
-        vals = np.array([g(s) for s in grid])
+        vals = surface.implicit_value((grid[:, None] * d - p_o) @ R)
         k = np.argmax(vals > 0)
         if vals[k] <= 0:
             raise InvalidInputError(f"the ray {d} does not leave the object within {smax:g}")
