@@ -259,3 +259,25 @@ def test_higher_order_on_a_non_nilpotent_system_converges_faster_or_equal():
     e2 = plan_lafferriere_sussmann(sys_, x0, xf, max_iterations=1).reach_error
     e3 = plan_lafferriere_sussmann(sys_, x0, xf, max_iterations=1, order=3).reach_error
     assert e3 < e2
+
+
+def test_far_unicycle_target_is_approached_through_intermediate_points():
+    """|xf - x0| = 6: the first full pass would not reduce the residual, so the planner
+    aims at a nearer point of the segment first (halving), then converges."""
+    sys_ = unicycle()
+    rng = np.random.default_rng(0)
+    x0 = rng.uniform(-1, 1, 3)
+    d = rng.normal(size=3)
+    xf = x0 + 6.0 * d / np.linalg.norm(d)
+    plan = plan_lafferriere_sussmann(sys_, x0, xf, max_iterations=30, tol=1e-9)
+    assert plan.converged
+    assert not np.allclose(plan.iterations[0].target, xf)  # an intermediate aim
+    assert np.allclose(plan.iterations[-1].target, xf)
+    assert _reach(sys_, plan, x0, xf) < 1e-8
+
+
+def test_target_within_tol_gives_an_empty_sequence_reporting_the_distance():
+    sys_ = nonholonomic_integrator()
+    x0 = np.array([0.3, -0.1, 0.2])
+    plan = plan_lafferriere_sussmann(sys_, x0, x0 + [0.0, 0.0, 1e-12], tol=1e-10)
+    assert plan.steps == () and plan.reach_error == pytest.approx(1e-12) and plan.converged

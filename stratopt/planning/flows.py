@@ -85,6 +85,8 @@ class IterationReport:
         Forward Hall coordinates :math:`\\tilde h(1)` of (A7) computed in Step 3.
     n_steps : int
         Number of flows the pass contributed.
+    labels : tuple of str
+        The fields of :math:`F_e` this pass used (Step 1, selected at ``start``).
     """
 
     start: np.ndarray = field(repr=False)
@@ -93,6 +95,7 @@ class IterationReport:
     residual: float = 0.0
     hall_coordinates: np.ndarray = field(default_factory=lambda: np.zeros(0), repr=False)
     n_steps: int = 0
+    labels: tuple[str, ...] = ()
 
 
 @dataclass(frozen=True)
@@ -159,8 +162,11 @@ class FlowSequence:
 
     @property
     def reach_error(self) -> float:
-        """Residual after the last iteration (0 for an empty plan from x0 == xf)."""
-        return float(self.residuals[-1]) if self.residuals else 0.0
+        """Residual after the last iteration; for a plan with no iteration (the target
+        within ``tol`` of the start) the initial distance, 0 when ``xf == x0``."""
+        if self.residuals:
+            return float(self.residuals[-1])
+        return float(self.meta.get("initial_residual", 0.0))
 
     @property
     def converged(self) -> bool:

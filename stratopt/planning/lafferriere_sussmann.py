@@ -38,7 +38,7 @@ import scipy.linalg
 
 from stratopt.errors import InvalidInputError, PlanningError, RankConditionError
 from stratopt.lie.brackets import lie_bracket
-from stratopt.lie.hall import hall_basis
+from stratopt.lie.hall import hall_basis, witt_dimension
 from stratopt.planning.flows import FlowSequence, FlowStep, IterationReport
 from stratopt.planning.free_nilpotent import FreeNilpotentAlgebra, merge_word
 from stratopt.strata.driftless import DriftlessSystem
@@ -48,7 +48,6 @@ __all__ = ["plan_lafferriere_sussmann", "Extension", "extend_system", "forward_h
 #: The nilpotency search stops (and the system is treated as not nilpotent) once a
 #: degree would need more Hall elements than this, to bound the symbolic work.
 MAX_NILPOTENCY_ELEMENTS = 400
-
 
 
 @dataclass(frozen=True)
@@ -119,8 +118,6 @@ class _Brackets:
         self.degree = degree
 
     def count(self, degree: int) -> int:
-        from stratopt.lie.hall import witt_dimension
-
         return sum(witt_dimension(self.system.m, k) for k in range(1, degree + 1))
 
     def is_zero(self, i: int) -> bool:
@@ -520,12 +517,20 @@ def plan_lafferriere_sussmann(
     residuals: list[float] = []
     x = x0
     res = initial
-    for _ in range(int(max_iterations)):
+    ext_k = ext
+    for it in range(int(max_iterations)):
+        if it:
+            # re-select the extension at the new start (the rank may differ there); keep
+            # the previous selection if the rank test fails there (it spanned the last segment)
+            try:
+                ext_k = extend_system(system, x, max_degree=max_degree, order=order, rank_tol=rank_tol)
+            except RankConditionError:
+                pass
         alpha = 1.0
         accepted = False
         for _attempt in range(9):
             target = x + alpha * (xf - x)
-            h, word = _one_pass(system, ext, x, target, substitution)
+            h, word = _one_pass(system, ext_k, x, target, substitution)
             x_new = system.simulate(word, x)
             res_new = float(np.linalg.norm(xf - x_new))
             if res_new < res:
@@ -535,7 +540,7 @@ def plan_lafferriere_sussmann(
         if not accepted:
             break
         reports.append(IterationReport(start=x, target=target, reached=x_new, residual=res_new,
-                                       hall_coordinates=h, n_steps=len(word)))
+                                       hall_coordinates=h, n_steps=len(word), labels=ext_k.labels))
         residuals.append(res_new)
         word_all.extend(word)
         x, res = x_new, res_new

@@ -3,7 +3,6 @@ r"""Drift-free control systems :math:`\dot x = \sum_i u_i g_i(x)` (eq. A1 of [HL
 from __future__ import annotations
 
 from collections.abc import Iterable, Sequence
-from typing import Literal
 
 import casadi as ca
 import numpy as np
