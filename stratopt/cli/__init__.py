@@ -20,6 +20,8 @@ __all__ = ["main"]
 COMMANDS: dict[str, str] = {
     "demo": "stratopt.cli.demo",
     "hand": "stratopt.cli.hand",
+    "plan": "stratopt.cli.plan",
+    "verify": "stratopt.cli.verify",
 }
 
 

@@ -166,7 +166,7 @@ def rank_at(
     return numeric_rank(_evaluate(list(fields), x, x0[None, :])[0], rtol=rtol, atol=atol)
 
 
-@dataclass(frozen=True)
+@dataclass(frozen=True, eq=False)
 class ClosureResult:
     """Involutive closure of a distribution, evaluated at ``x0``.
 
@@ -195,6 +195,8 @@ class ClosureResult:
         ``False`` when ``max_degree`` stopped the iteration while the rank still grew.
     tol : float
         SVD threshold of the final rank.
+    values : numpy.ndarray, shape (n, len(fields))
+        The kept fields evaluated at ``x0``.
     """
 
     rank: int
@@ -208,6 +210,7 @@ class ClosureResult:
     fields: tuple[ca.SX, ...]
     converged: bool
     tol: float
+    values: np.ndarray
 
     @property
     def spans(self) -> bool:
@@ -279,6 +282,11 @@ def involutive_closure(
         raise InvalidInputError(f"max_degree must be >= 1, got {max_degree}")
     pts = sample_points(x0, n_random=n_generic, radius=radius, seed=seed)
     gen_jacs = [ca.jacobian(g, x) for g in gens]
+    gen_mat = ca.horzcat(*gens)
+    # rows i*n .. i*n+n-1 of stacked_jacs hold dg_i/dx, so that reshape(stacked @ B, n, m)
+    # has column i = dg_i/dx B (CasADi reshapes column-major)
+    stacked_jacs = ca.vertcat(*gen_jacs)
+    any_gen_jac = any(j.nnz() for j in gen_jacs)
 
     def jac(e: ca.SX) -> ca.SX:
         for g, jg in zip(gens, gen_jacs):
@@ -339,10 +347,12 @@ def involutive_closure(
         cands = []
         for tree, expr in frontier:
             jb = jac(expr)
+            if jb.nnz() == 0 and not any_gen_jac:
+                continue  # constant fields: every bracket is structurally zero
+            # [g_i, B] = dB/dx g_i - dg_i/dx B (eq. A2) for every i in two products
+            both = ca.simplify(ca.mtimes(jb, gen_mat) - ca.reshape(ca.mtimes(stacked_jacs, expr), n, m))
             for i in range(m):
-                if jb.nnz() == 0 and gen_jacs[i].nnz() == 0:
-                    continue  # both constant: the bracket is structurally zero
-                e = ca.simplify(ca.mtimes(jb, gens[i]) - ca.mtimes(gen_jacs[i], expr))  # eq. (A2)
+                e = both[:, i]
                 if not e.is_zero():  # structural zeros add nothing
                     cands.append(((i, tree), e))
         frontier = consider(cands)
@@ -362,6 +372,7 @@ def involutive_closure(
         fields=tuple(kept_exprs),
         converged=converged,
         tol=final.tol,
+        values=kept_vals[0].copy(),
     )
 
 

@@ -219,7 +219,10 @@ class Theorem1Result:
         Whether the chain reaches :math:`S_0` (no active constraint), as the theorem's
         sequence does.
     strata_set : str
-        Which strata the system has (``"paper"`` or ``"all"``).
+        Which strata were searched (``"paper"``, ``"all"`` or ``"subset"``).
+    decided_by : {"distributions", "closures"}
+        ``distributions`` when the fields themselves (no bracket) already span
+        along ``chain``; ``closures`` when the involutive closures were compared.
     """
 
     holds: bool
@@ -230,6 +233,7 @@ class Theorem1Result:
     chains_checked: int
     ends_at_s0: bool
     strata_set: str
+    decided_by: str = "closures"
 
     def chain_str(self) -> str:
         """``S_1234 < S_234 < ...`` with the subset sign."""
@@ -292,9 +296,7 @@ def theorem1(
                 cache[key] = (np.zeros((n, 0)), 0)
             else:
                 cl = involutive_closure([f.expr for f in s.fields], system.state, x, seed=system.seed)
-                fun = ca.Function("closure", [system.state], [ca.horzcat(*cl.fields)])
-                vals = np.array(fun(x), dtype=float).reshape(n, len(cl.fields), order="F")
-                cache[key] = (vals, cl.rank)
+                cache[key] = (cl.values, cl.rank)
         return cache[key]
 
     pool = system.strata if strata is None else tuple(system.stratum(nm) for nm in strata)
@@ -317,13 +319,32 @@ def theorem1(
         for st in starts:
             system._check_in(x, st)
         chains = [c for st in starts for c in _maximal_chains(pool, st)]
-    best = None
-    for c in chains:
-        mats = [closure(s)[0] for s in c]
-        r = numeric_rank(np.hstack(mats)).rank if any(m.size for m in mats) else 0
-        if best is None or r > best[0]:
-            best = (r, c)
-    r, c = best  # type: ignore[misc]
+    def dist(s: Stratum) -> np.ndarray:
+        key = ("dist", s.name, x.tobytes())
+        if key not in cache:
+            if not s.fields:
+                cache[key] = np.zeros((n, 0))
+            else:
+                fun = ca.Function("dist", [system.state], [ca.horzcat(*[f.expr for f in s.fields])])
+                cache[key] = np.array(fun(x), dtype=float).reshape(n, len(s.fields), order="F")
+        return cache[key]
+
+    def best_of(get) -> tuple[int, tuple[Stratum, ...]]:
+        best: tuple[int, tuple[Stratum, ...]] | None = None
+        for c in chains:
+            mats = [get(s) for s in c]
+            r = numeric_rank(np.hstack(mats)).rank if any(m.size for m in mats) else 0
+            if best is None or r > best[0]:
+                best = (r, c)
+        return best  # type: ignore[return-value]
+
+    # the closures contain the distributions: if a chain's distributions already
+    # span T_x0 M no bracket is needed to decide; otherwise compare closure sums.
+    r, c = best_of(dist)
+    decided = "distributions"
+    if r < n:
+        r, c = best_of(lambda s: closure(s)[0])
+        decided = "closures"
     return Theorem1Result(
         holds=r == n,
         chain=tuple(s.name for s in c),
@@ -333,6 +354,7 @@ def theorem1(
         chains_checked=len(chains),
         ends_at_s0=not c[-1].active,
         strata_set=str(system.metadata.get("strata", "")) if strata is None else "subset",
+        decided_by=decided,
     )
 
 
@@ -383,7 +405,7 @@ class SystemReport:
                     "moving_on": p.moving_on.name,
                     "moving_off": p.moving_off.name,
                     "commute": p.commute,
-                    "bracket": [float(v) for v in p.bracket_at_x0],
+                    "bracket": [float(v) + 0.0 for v in p.bracket_at_x0],  # + 0.0: no -0.0
                     "moving_on_stratum": p.on_stratum,
                     "decided_by": p.zero_test.method,
                 }

@@ -100,6 +100,15 @@ def skew(a) -> ca.SX:
     )
 
 
+def _cross_unit(k: int, a) -> ca.SX:
+    """:math:`e_k \\times a` for a unit axis ``k`` (0, 1, 2), without a general cross product."""
+    if k == 0:
+        return ca.vertcat(0, -a[2], a[1])
+    if k == 1:
+        return ca.vertcat(a[2], 0, -a[0])
+    return ca.vertcat(-a[1], a[0], 0)
+
+
 def _coeff(s: ca.SX, series: Sequence[float], exact) -> ca.SX:
     taylor = sum(c * s**i for i, c in enumerate(series))
     safe = ca.if_else(s < _S_SWITCH, _S_SWITCH, s)
@@ -263,7 +272,7 @@ def palm_system(
                 rot = {}
                 for i in contacts:
                     arm = tips[i] if chart == "paper" else tips[i] - p_o
-                    rot[2 + i] = ca.cross(e, arm)  # [-p x] e_k = e_k x p
+                    rot[2 + i] = _cross_unit(k, arm)  # [-p x] e_k = e_k x p
                 fields.append(
                     Field(
                         f"w_o{k + 1}",

@@ -13,14 +13,16 @@ constraints.  For a field :math:`g` of a stratum :math:`S` and a lower stratum
 * :math:`g` is **moving on** at :math:`x_0` if its flow from :math:`x_0` stays in
   :math:`L` (Def. 9), i.e. :math:`\phi_k(\Phi^t_g(x_0)) = 0` for small :math:`t` and
   every :math:`k` active in :math:`L`.  For analytic data this is
-  :math:`L_g^j \phi_k(x_0) = 0` for all :math:`j \ge 1`; it is decided
-  *structurally* when :math:`L_g \phi_k` simplifies to zero (then every flow keeps
-  :math:`\phi_k` constant) and otherwise by evaluating the iterated Lie derivatives
-  :math:`L_g^j \phi_k(x_0)`, :math:`j = 1, \dots,` ``lie_order`` (default 4).
+  :math:`L_g^j \phi_k(x_0) = 0` for all :math:`j \ge 1`.  It is decided, in this
+  order: *structurally* when :math:`L_g \phi_k` simplifies to zero (then every flow
+  keeps :math:`\phi_k` constant); *identically* when :math:`L_g\phi_k` is
+  numerically zero at :math:`x_0` and at seeded points around it (``n_points`` in a
+  box of half-width ``radius``; the flows keep :math:`\phi_k` constant near
+  :math:`x_0`); otherwise *iterated*, from :math:`L_g^j \phi_k(x_0)`,
+  :math:`j = 1, \dots,` ``lie_order`` (default 4), all zero meaning "stays".
 * :math:`g` is **moving off** otherwise (Def. 8): the existence of contact :math:`k`
   depends on it.  The first order :math:`j` with :math:`L_g^j\phi_k(x_0) \ne 0` is
-  recorded (e.g. a tangential fingertip motion at the egg's equator leaves the
-  surface only at order 2, through its curvature).
+  recorded.
 
 Corollary 1 is then checked on every pair (moving on, moving off): for each higher
 stratum :math:`S` and the bottom stratum :math:`S_b`, every moving-off field of
@@ -40,7 +42,7 @@ import casadi as ca
 import numpy as np
 
 from stratopt.errors import InvalidInputError, SwitchingNotPossibleError
-from stratopt.lie.zero import DEFAULT_ATOL, ZeroTest, zero_tests
+from stratopt.lie.zero import DEFAULT_ATOL, ZeroTest, sample_points, zero_tests
 from stratopt.strata.driftless import DriftlessSystem
 
 __all__ = [
@@ -131,16 +133,19 @@ class LieDerivativeTest:
     constraint : int
         0-based constraint index ``k``.
     keeps : bool
-        Whether the flow stays on :math:`\\phi_k = 0`.
+        Whether the flow from ``x0`` stays on :math:`\\phi_k = 0`.
     order : int or None
         First ``j`` with :math:`L_g^j \\phi_k(x_0) \\ne 0` (``None`` if it keeps).
     value : float
         That derivative's value at ``x0`` (0.0 if it keeps).
-    method : {"structural", "numeric"}
+    method : {"structural", "identically", "iterated"}
         ``structural``: :math:`L_g\\phi_k` simplified to 0 or to a nonzero constant;
-        ``numeric``: iterated Lie derivatives evaluated at ``x0`` up to ``lie_order``.
+        ``identically``: :math:`L_g\\phi_k` is numerically zero at ``x0`` and at the
+        seeded points near it, so flows keep :math:`\\phi_k` constant there;
+        ``iterated``: decided from :math:`L_g^j\\phi_k(x_0)`, j = 1 .. ``lie_order``
+        (a nonzero value at ``x0`` at order 1 is reported this way too).
     lie_order : int
-        Highest order evaluated.
+        Highest order the iterated route may evaluate.
     """
 
     constraint: int
@@ -151,14 +156,13 @@ class LieDerivativeTest:
     lie_order: int
 
     def describe(self, names: Sequence[str] | None = None) -> str:
-        """One line, e.g. ``phi_1: leaves at order 2 (L^2 phi = -1.2, numeric)``."""
+        """One line, e.g. ``phi_1: leaves at order 1 (L^1 phi(x0) = 0.707, iterated)``."""
         name = names[self.constraint] if names else f"phi_{self.constraint + 1}"
         if self.keeps:
-            how = (
-                "L_g phi simplifies to 0"
-                if self.method == "structural"
-                else f"L^j phi(x0) = 0 for j <= {self.lie_order}"
-            )
+            how = {
+                "structural": "L_g phi simplifies to 0",
+                "identically": "L_g phi = 0 at x0 and at the seeded points near it",
+            }.get(self.method, f"L^j phi(x0) = 0 for j <= {self.lie_order}")
             return f"{name}: keeps ({how})"
         return f"{name}: leaves at order {self.order} (L^{self.order} phi(x0) = {self.value:.3g}, {self.method})"
 
@@ -574,19 +578,28 @@ class StratifiedSystem:
             else:
                 current[ukey] = d
         order = 1
+        pts = sample_points(x, n_random=self.n_points, radius=self.radius, seed=self.seed)
         while current:
             keys = list(current)
             fun = ca.Function("lie_derivatives", [self.state], [ca.vertcat(*[current[q] for q in keys])])
-            vals = np.array(fun(x), dtype=float).reshape(-1)
+            if order == 1:
+                allv = np.array(fun.map(pts.shape[0])(pts.T), dtype=float).reshape(len(keys), pts.shape[0])
+                vals = allv[:, 0]
+                near = np.max(np.abs(allv), axis=1)
+            else:
+                vals = np.array(fun(x), dtype=float).reshape(-1)
+                near = None
             if not np.all(np.isfinite(vals)):
                 raise InvalidInputError(f"a Lie derivative of a constraint is not finite at x0 = {x.tolist()}")
             nxt: dict[tuple, ca.SX] = {}
-            for q, v in zip(keys, vals):
+            for j, (q, v) in enumerate(zip(keys, vals)):
                 k, g = items[uniq[q]]
                 if abs(v) > self.atol:
-                    tests[q] = LieDerivativeTest(k, False, order, float(v), "numeric", self.lie_order)
+                    tests[q] = LieDerivativeTest(k, False, order, float(v), "iterated", self.lie_order)
+                elif near is not None and np.isfinite(near[j]) and near[j] <= self.atol:
+                    tests[q] = LieDerivativeTest(k, True, None, 0.0, "identically", self.lie_order)
                 elif order >= self.lie_order:
-                    tests[q] = LieDerivativeTest(k, True, None, 0.0, "numeric", self.lie_order)
+                    tests[q] = LieDerivativeTest(k, True, None, 0.0, "iterated", self.lie_order)
                 else:
                     d = ca.jtimes(current[q], self.state, g)
                     if d.is_zero():
@@ -669,9 +682,17 @@ class StratifiedSystem:
             for f in on_s:
                 if not any(self._same(f, g) for g, _ in ons):
                     ons.append((f, s.name))
+            if not ons:
+                continue
+            on_mat = ca.horzcat(*[f.expr for f, _ in ons])
+            on_jacs = ca.vertcat(*[self._jacobian(f) for f, _ in ons])
             for g in off_s:
-                for f, where in ons:
-                    raw.append((s.name, f, where, g, self._bracket(f, g)))
+                # [f, g] = dg/dx f - df/dx g (eq. A2) for every moving-on f at once
+                both = ca.simplify(
+                    ca.mtimes(self._jacobian(g), on_mat) - ca.reshape(ca.mtimes(on_jacs, g.expr), self.n, len(ons))
+                )
+                for j, (f, where) in enumerate(ons):
+                    raw.append((s.name, f, where, g, both[:, j]))
         if not raw:
             self._pairs_cache[key] = ()
             return []
