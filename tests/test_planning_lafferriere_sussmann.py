@@ -281,3 +281,26 @@ def test_target_within_tol_gives_an_empty_sequence_reporting_the_distance():
     x0 = np.array([0.3, -0.1, 0.2])
     plan = plan_lafferriere_sussmann(sys_, x0, x0 + [0.0, 0.0, 1e-12], tol=1e-10)
     assert plan.steps == () and plan.reach_error == pytest.approx(1e-12) and plan.converged
+
+
+def test_singular_square_extension_falls_back_to_least_norm_inputs():
+    """g2 = (0, 1, x1^2): [g1,g2] = (0, 0, 2 x1) vanishes on x1 = 0, which the line from
+    x1 = 1 to x1 = -1 crosses; Step 2 then uses v = F_e^+ dx over all Hall fields up to
+    the step (3), and the plan is still exact (the system is nilpotent)."""
+    x = ca.SX.sym("x", 3)
+    sys_ = DriftlessSystem(x, [ca.vertcat(1, 0, 0), ca.vertcat(0, 1, x[0] ** 2)])
+    x0, xf = np.array([1.0, 0.0, 0.0]), np.array([-1.0, 0.0, 0.5])
+    plan = plan_lafferriere_sussmann(sys_, x0, xf)
+    assert plan.extension.labels == ("g1", "g2", "[g1,g2]")
+    assert plan.iterations[0].labels == ("g1", "g2", "[g1,g2]", "[g1,[g1,g2]]")
+    assert _reach(sys_, plan, x0, xf) < 1e-12
+
+
+def test_rank_drop_along_the_line_is_a_clear_planning_error():
+    """g2 = (0, 1, x1^7): every bracket up to degree 7 vanishes on x1 = 0."""
+    from stratopt.errors import PlanningError
+
+    x = ca.SX.sym("x", 3)
+    sys_ = DriftlessSystem(x, [ca.vertcat(1, 0, 0), ca.vertcat(0, 1, x[0] ** 7)])
+    with pytest.raises(PlanningError, match=r"singular at t=0.5 along the straight line"):
+        plan_lafferriere_sussmann(sys_, [1.0, 0.0, 0.0], [-1.0, 0.0, 0.5], max_degree=4)

@@ -9,7 +9,9 @@ Steps as implemented (``docs/planners.md`` has the derivations):
    :math:`F_e(x_0)` is a well-conditioned square matrix of :math:`n` fields.
 2. **Fictitious inputs.**  Along the straight line :math:`x(t) = x_0 + t(x_F - x_0)`,
    :math:`t \in [0, 1]`, solve :math:`F_e(x(t))\, v(t) = x_F - x_0` exactly (time
-   varying when the fields are not constant).
+   varying when the fields are not constant); if the square :math:`F_e` turns
+   singular on the line, :math:`v = F_e^+ (x_F - x_0)` over every Hall field up to the
+   step (least norm).
 3. **Hall coordinates.**  Integrate the forward Chen–Fliess–Sussmann equation
    :math:`A(\tilde h)\,\dot{\tilde h} = v` (A8, A9 and their general form for all
    Hall elements of the step, :meth:`FreeNilpotentAlgebra.cfs_matrix`) for the
@@ -325,11 +327,17 @@ _CHEB: dict[int, tuple[np.ndarray, np.ndarray]] = {}
 CFS_TOL = 1e-14
 
 
+class _SingularAlongLine(PlanningError):
+    """F_e is (near) singular somewhere on the straight line of Step 2."""
+
+
 def forward_hall_coordinates(
     system: DriftlessSystem,
     extension: Extension,
     x_start: np.ndarray,
     x_target: np.ndarray,
+    *,
+    fields: tuple[int, ...] | None = None,
 ) -> np.ndarray:
     r"""Steps 2–3: forward Hall coordinates :math:`\tilde h(1)` of the straight-line inputs.
 
@@ -344,6 +352,13 @@ def forward_hall_coordinates(
     fields the integrands are polynomials of degree < r and the first resolution is
     already exact.
 
+    Parameters
+    ----------
+    fields : tuple of int, optional
+        Hall indices of the columns of :math:`F_e` (default ``extension.selected``,
+        square); with more than :math:`n` columns :math:`v = F_e^+ (x_F - x_I)`, the
+        least-norm solution.
+
     Returns
     -------
     numpy.ndarray, shape (z,)
@@ -356,29 +371,37 @@ def forward_hall_coordinates(
     """
     alg = extension.algebra
     br = _brackets(system)
-    sel = extension.selected
+    sel = tuple(extension.selected if fields is None else fields)
+    br.ensure(max(alg.degrees[list(sel)]))
     n = system.n
     x_start = np.asarray(x_start, float)
     delta = np.asarray(x_target, float) - x_start
     sel_idx = np.array(sel, dtype=int)
     constant = br.is_constant(sel)
+    labels = ", ".join(br.basis[i].label for i in sel)
 
     def v_at(t: np.ndarray) -> np.ndarray:
         pts = x_start[None, :] + t[:, None] * delta[None, :]
+        k = len(sel)
         if constant:
-            F = np.array(br.evaluator(sel)(x_start), dtype=float).reshape(n, n)
-            F = np.broadcast_to(F, (t.size, n, n))
+            F = np.array(br.evaluator(sel)(x_start), dtype=float).reshape(n, k)
+            F = np.broadcast_to(F, (t.size, n, k))
         else:
-            Fm = np.array(br.evaluator(sel).map(t.size)(pts.T), dtype=float)  # (n, n*N)
-            F = Fm.reshape(n, t.size, n).transpose(1, 0, 2)
-        cond = np.linalg.cond(F)
-        if not np.all(np.isfinite(cond)) or np.max(cond) > 1e12:
+            Fm = np.array(br.evaluator(sel).map(t.size)(pts.T), dtype=float)  # (n, k*N)
+            F = Fm.reshape(n, t.size, k).transpose(1, 0, 2)
+        sv = np.linalg.svd(F, compute_uv=False)  # (N, min(n, k))
+        cond = np.where(sv[:, -1] > 0, sv[:, 0] / np.where(sv[:, -1] > 0, sv[:, -1], 1.0), np.inf)
+        if k < n or not np.all(np.isfinite(cond)) or np.max(cond) > 1e12:
             bad = int(np.argmax(np.where(np.isfinite(cond), cond, np.inf)))
-            raise PlanningError(
-                f"F_e (fields {', '.join(extension.labels)}) is (near) singular at t={t[bad]:.3g} "
-                f"along the straight line (cond {cond[bad]:.1e}); plan a shorter segment"
+            raise _SingularAlongLine(
+                f"F_e (fields {labels}) is (near) singular at t={t[bad]:.3g} along the straight "
+                f"line (cond {cond[bad]:.1e}); plan via a waypoint"
             )
-        vs = np.linalg.solve(F, np.broadcast_to(delta, (t.size, n))[..., None])[..., 0]
+        rhs = np.broadcast_to(delta, (t.size, n))[..., None]
+        if k == n:
+            vs = np.linalg.solve(F, rhs)[..., 0]
+        else:
+            vs = (np.linalg.pinv(F) @ rhs)[..., 0]
         v = np.zeros((t.size, alg.z))
         v[:, sel_idx] = vs
         return v
@@ -414,8 +437,26 @@ def _check_system(system) -> None:
 
 
 def _one_pass(system, ext, x_start, x_target, substitution, threshold_scale=1e-14):
+    """Steps 2-4 once; returns (Hall coordinates, word, labels of the F_e columns used).
+
+    If the square F_e of Step 1 turns singular on the line, Step 2 falls back to the
+    least-norm inputs over every Hall element of degree <= order whose field is not
+    identically zero (exact as well when the system is nilpotent)."""
     alg = ext.algebra
-    h = forward_hall_coordinates(system, ext, x_start, x_target)
+    br = _brackets(system)
+    try:
+        h = forward_hall_coordinates(system, ext, x_start, x_target)
+        labels = ext.labels
+    except _SingularAlongLine as err:
+        br.ensure(alg.r)
+        wide = tuple(i for i in range(alg.z) if i not in ext.zero_fields and not br.is_zero(i))
+        if len(wide) <= len(ext.selected):
+            raise
+        try:
+            h = forward_hall_coordinates(system, ext, x_start, x_target, fields=wide)
+        except _SingularAlongLine as err2:
+            raise PlanningError(f"{err}; with every Hall field up to degree {alg.r}: {err2}") from err
+        labels = tuple(br.basis[i].label for i in wide)
     thr = threshold_scale * max(1.0, float(np.max(np.abs(h))))
     skip = ext.zero_fields
     if substitution == "whole":
@@ -429,7 +470,7 @@ def _one_pass(system, ext, x_start, x_target, substitution, threshold_scale=1e-1
             factor = alg.exp(alg.scale(alg.element(k), h[k]))
             word.extend(alg.realise(factor, start_degree=int(alg.degrees[k]), skip=skip, threshold=thr))
         word = merge_word(word)
-    return h, word
+    return h, word, labels
 
 
 def plan_lafferriere_sussmann(
@@ -493,7 +534,8 @@ def plan_lafferriere_sussmann(
         The rank condition fails at ``x0`` up to ``max_degree`` (the message gives the
         rank reached and the depth tried).
     PlanningError
-        :math:`F_e` singular along the straight line, or a flow cannot be integrated.
+        :math:`F_e` singular along the straight line even with every Hall field up to
+        the step (least-norm fallback of Step 2), or a flow cannot be integrated.
     """
     _check_system(system)
     x0 = system._as_state(x0, "x0")
@@ -530,7 +572,7 @@ def plan_lafferriere_sussmann(
         accepted = False
         for _attempt in range(9):
             target = x + alpha * (xf - x)
-            h, word = _one_pass(system, ext_k, x, target, substitution)
+            h, word, used = _one_pass(system, ext_k, x, target, substitution)
             x_new = system.simulate(word, x)
             res_new = float(np.linalg.norm(xf - x_new))
             if res_new < res:
@@ -540,7 +582,7 @@ def plan_lafferriere_sussmann(
         if not accepted:
             break
         reports.append(IterationReport(start=x, target=target, reached=x_new, residual=res_new,
-                                       hall_coordinates=h, n_steps=len(word), labels=ext_k.labels))
+                                       hall_coordinates=h, n_steps=len(word), labels=used))
         residuals.append(res_new)
         word_all.extend(word)
         x, res = x_new, res_new
