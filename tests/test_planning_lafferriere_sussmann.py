@@ -85,7 +85,7 @@ def test_free_step3_system_exact_on_random_targets():
 
 def test_unicycle_converges_on_random_targets_within_half():
     sys_ = unicycle()
-    worst, most = 0.0, 0
+    worst = 0.0
     for x0, xf in _targets(4, 3, radius=0.5):
         plan = plan_lafferriere_sussmann(sys_, x0, xf, max_iterations=10, tol=1e-7)
         assert plan.extension.nilpotent_step is None and not plan.extension.exact
@@ -94,7 +94,7 @@ def test_unicycle_converges_on_random_targets_within_half():
         assert all(b < a for a, b in zip(plan.residuals, plan.residuals[1:]))
         e = _reach(sys_, plan, x0, xf)
         assert e == pytest.approx(plan.reach_error, abs=1e-11)
-        worst, most = max(worst, e), max(most, len(plan.residuals))
+        worst = max(worst, e)
     assert worst < 1e-6
 
 
