@@ -324,12 +324,15 @@ class Hand:
         return self.joint_rates_from_tip_velocities(q, v, tol=tol)
 
     # --------------------------------------------------------------------- IK
-    def _finger_residual(self, f: Finger, q: np.ndarray, target: np.ndarray):
+    def _finger_position(self, f: Finger, q: np.ndarray) -> np.ndarray:
         pin.forwardKinematics(self.model, self.data, q)
-        p = pin.updateFramePlacement(self.model, self.data, f.frame_id).translation
+        return pin.updateFramePlacement(self.model, self.data, f.frame_id).translation.copy()
+
+    def _finger_jacobian(self, f: Finger, q: np.ndarray) -> np.ndarray:
         pin.computeJointJacobians(self.model, self.data, q)
-        J = pin.getFrameJacobian(self.model, self.data, f.frame_id, pin.ReferenceFrame.LOCAL_WORLD_ALIGNED)[:3, f.idx_v]
-        return p - target, np.array(J)
+        pin.updateFramePlacement(self.model, self.data, f.frame_id)
+        J = pin.getFrameJacobian(self.model, self.data, f.frame_id, pin.ReferenceFrame.LOCAL_WORLD_ALIGNED)
+        return np.array(J[:3, f.idx_v])
 
     def solve_finger_ik(self, i: int, p_palm, q_start, *, tol: float = 1e-12, max_iter: int = 100,
                         respect_limits: bool = True, damping: float = 1e-9, null_target=None) -> np.ndarray:
@@ -348,28 +351,28 @@ class Hand:
         target = np.asarray(p_palm, dtype=float).reshape(3)
         null_target = self.neutral() if null_target is None else np.asarray(null_target, dtype=float)
         lo, hi = self.lower[f.idx_q], self.upper[f.idx_q]
+        r = self._finger_position(f, q) - target
         for _ in range(max_iter):
-            r, J = self._finger_residual(f, q, target)
-            if np.linalg.norm(r) < tol:
+            n0 = np.linalg.norm(r)
+            if n0 < tol:
                 break
+            J = self._finger_jacobian(f, q)
             JJt = J @ J.T + damping * np.eye(3)
             dq = -J.T @ np.linalg.solve(JJt, r)
-            if J.shape[1] > 3 and np.linalg.norm(r) > 1e-8:
+            if J.shape[1] > 3 and n0 > 1e-8:
                 # posture term in the null space; dropped for the final Newton polish,
                 # where its second-order effect would stall convergence below 1e-8
                 N = np.eye(J.shape[1]) - J.T @ np.linalg.solve(JJt, J)
                 dq = dq + 0.5 * N @ (null_target[f.idx_q] - q[f.idx_q])
             step = 1.0
-            n0 = np.linalg.norm(r)
-            while step > 1e-4:
+            while True:  # backtracking on the residual norm (FK only)
                 q_try = q.copy()
                 q_try[f.idx_q] += step * dq
-                r_try, _ = self._finger_residual(f, q_try, target)
-                if np.linalg.norm(r_try) < n0 or np.linalg.norm(r_try) < tol:
+                r_try = self._finger_position(f, q_try) - target
+                if np.linalg.norm(r_try) < n0 or step < 1e-4:
                     break
                 step *= 0.5
-            q = q_try
-        r, _ = self._finger_residual(f, q, target)
+            q, r = q_try, r_try
         # a revolute angle outside its limits may have a copy q +- 2 pi inside them
         for k, (iq, rev) in enumerate(zip(f.idx_q, f.revolute)):
             if rev:

@@ -131,11 +131,16 @@ class Samples:
 
 def sample_phases(hand: Hand, surface: Surface, phases: list[Phase], q0: np.ndarray, R0: np.ndarray,
                   uvz0: np.ndarray, p_object=None, *, dt: float = 0.01, speed: float = 1.0,
-                  max_joint_step: float = 0.25, t0: float = 0.0) -> Samples:
+                  max_joint_step: float = 0.25, t0: float = 0.0, null_gain: float = 1.0) -> Samples:
     """Sample ``phases`` at ``dt`` [s] and solve the joint angles (see the module docstring).
 
     Each phase lasts ``max(length / speed, dt)`` seconds (the fictitious inputs have
     unit magnitude, Algorithm 1 step 4), rounded up to a whole number of samples.
+
+    Redundant fingers (more than 3 joints) resolve the extra freedom by a null-space
+    term in the predictor, :math:`\dot q \mathrel{+}= N_i\, k\,(q_{mid} - q)` with gain
+    ``null_gain`` [1/s] toward joint mid-range (the corrector's minimum-norm Newton
+    steps do not undo it); a finger that does not move in a phase keeps its joints.
 
     Parameters
     ----------
@@ -152,6 +157,7 @@ def sample_phases(hand: Hand, surface: Surface, phases: list[Phase], q0: np.ndar
     F = hand.n_fingers
     p_o = np.zeros(3) if p_object is None else np.asarray(p_object, dtype=float)
     q = np.array(q0, dtype=float)
+    q_mid = hand.neutral()
     R = np.array(R0, dtype=float)
     uvz = np.array(uvz0, dtype=float)
     times, qs, Rs, fits, contacts, active, strata, segments = [t0], [q.copy()], [R.copy()], [uvz.copy()], [], [""], [], []
@@ -174,7 +180,13 @@ def sample_phases(hand: Hand, surface: Surface, phases: list[Phase], q0: np.ndar
                 targets = object2palm(surface, R_new, p_o, uvz_new)
                 for i, p in override.items():
                     targets[i - 1] = p
-                q_pred = q + h * _joint_rates(hand, q, surface, ph, R, uvz, p_o, duration, override, targets)
+                null = None
+                if any(hand.finger(i).n_joints > 3 for i in moving):
+                    null = np.zeros(hand.nq)
+                    for i in moving:
+                        idx = hand.finger(i).idx_q
+                        null[idx] = null_gain * (q_mid[idx] - q[idx])
+                q_pred = q + h * _joint_rates(hand, q, surface, ph, R, uvz, p_o, duration, override, targets, null)
                 q_new = q_pred
                 for i in moving:
                     q_new = hand.solve_finger_ik(i, targets[i - 1], q_new)
@@ -222,18 +234,18 @@ def sample_phases(hand: Hand, surface: Surface, phases: list[Phase], q0: np.ndar
                    segments)
 
 
-def _joint_rates(hand, q, surface, ph, R, uvz, p_o, duration, override, targets):
+def _joint_rates(hand, q, surface, ph, R, uvz, p_o, duration, override, targets, null=None):
     """Predictor rates: eq. (30)/(32) for fitted phases, eq. (22) for palm-line phases."""
     F = hand.n_fingers
     if isinstance(ph, ObjectRotation):
         v_o, w_o = ph.velocities(duration)
-        return joint_rates_fitted(hand, q, surface, R, p_o, uvz, v_o, w_o)
+        return joint_rates_fitted(hand, q, surface, R, p_o, uvz, v_o, w_o, q_null_rate=null)
     if isinstance(ph, FittedFingerMove):
         rates = np.zeros((F, 3))
         rates[ph.finger - 1] = np.asarray(ph.delta) / duration
-        return joint_rates_fitted(hand, q, surface, R, p_o, uvz, np.zeros(3), np.zeros(3), rates)
+        return joint_rates_fitted(hand, q, surface, R, p_o, uvz, np.zeros(3), np.zeros(3), rates, q_null_rate=null)
     if isinstance(ph, PalmLineMove):
         v = np.zeros((F, 3))
         v[ph.finger - 1] = (np.asarray(ph.p_end) - np.asarray(ph.p_start)) / duration
-        return hand.joint_rates_from_tip_velocities(q, v)
+        return hand.joint_rates_from_tip_velocities(q, v, q_null_rate=null)
     raise TypeError(f"unknown phase type {type(ph).__name__}")
