@@ -162,6 +162,7 @@ def plan_reorientation(
     policy: ContactPolicy | None = None,
     relocation: str = "straight",
     posture: str = "elbow_up",
+    q_start=None,
     dt: float = 0.01,
     check: bool = True,
     check_options: dict | None = None,
@@ -174,7 +175,8 @@ def plan_reorientation(
     task : ReorientationTask, default ``ReorientationTask()`` (30 deg about [1, 1, 1]).
     hand, surface, policy : default the paper's hand, the egg (eq. 1), the quadrant policy.
     relocation : {"straight", "constant-distance"}, semi-stratified only.
-    posture : initial grasp posture ("elbow_up" or "elbow_down").
+    posture : initial grasp posture ("elbow_up" or "elbow_down") for 3-joint fingers.
+    q_start : (nq,), optional; where the IK of redundant fingers starts (their grasp posture).
     dt : sample period [s].
     check : run :func:`stratopt.checks.check_plan` and raise if any check fails.
     progress : callable(str) or None, told what is being done.
@@ -210,7 +212,7 @@ def plan_reorientation(
     say("initial grasp")
     R0 = task.rotation(0.0)
     contacts0 = policy.reference_contacts(surface, R0, p_o)
-    grasp = solve_grasp(hand, surface, contacts0, R0, p_o, posture=posture)
+    grasp = solve_grasp(hand, surface, contacts0, R0, p_o, posture=posture, q_start=q_start)
     say("subsegments (Algorithm 3, steps 1-5)")
     segs = generate_subsegments(task, surface, policy, contacts0)
     if method == "fitted-stratified" and task.target_contacts is not None:

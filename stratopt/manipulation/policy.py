@@ -19,9 +19,10 @@ from abc import ABC, abstractmethod
 import numpy as np
 
 from hand_models.surfaces import Surface
+from stratopt.errors import InvalidInputError
 from stratopt.grasp import PAPER_DIAGONALS, diagonal_contacts
 
-__all__ = ["ContactPolicy", "PaperQuadrantPolicy"]
+__all__ = ["ContactPolicy", "PaperQuadrantPolicy", "NearestPointPolicy"]
 
 
 class ContactPolicy(ABC):
@@ -59,3 +60,42 @@ class PaperQuadrantPolicy(ContactPolicy):
     def region_margin(self, fingertips_palm) -> np.ndarray:
         p = np.asarray(fingertips_palm, dtype=float)
         return np.min(p[..., :2] * self.signs, axis=-1)
+
+
+class NearestPointPolicy(ContactPolicy):
+    r"""Relocate each finger to the surface point nearest its *home* fingertip position.
+
+    A policy for hands other than the paper's (issue 8): each finger ``i`` has a
+    palm-frame home point :math:`h_i` (e.g. its fingertip in a comfortable grasp).
+    The reference contact is the foot of the normal through :math:`h_i` on the object
+    at its current pose, and the finger's region is the ball of radius ``radius``
+    about :math:`h_i` (margin :math:`\rho - \lVert p_i - h_i\rVert`).  For a sphere the
+    reference contacts are the same palm-frame points at every pose, so a grasp that
+    is force closure at the start stays force closure after every relocation.
+
+    Parameters
+    ----------
+    home_palm : (F, 3) home fingertip positions in the palm frame.
+    radius : float or (F,) region radius per finger [length].
+    """
+
+    name = "nearest-point"
+
+    def __init__(self, home_palm, radius):
+        self.home = np.asarray(home_palm, dtype=float)
+        if self.home.ndim != 2 or self.home.shape[1] != 3:
+            raise InvalidInputError(f"home_palm must have shape (F, 3), got {self.home.shape}")
+        self.radius = np.broadcast_to(np.asarray(radius, dtype=float), (self.home.shape[0],)).copy()
+        if not np.all(self.radius > 0):
+            raise InvalidInputError("region radius must be > 0")
+
+    def reference_contacts(self, surface, R_palm_object, p_palm_object) -> np.ndarray:
+        from stratopt.kinematics.fitted_map import palm2object
+
+        uvz = palm2object(surface, R_palm_object, p_palm_object, self.home)
+        uvz[:, 2] = 0.0
+        return uvz
+
+    def region_margin(self, fingertips_palm) -> np.ndarray:
+        p = np.asarray(fingertips_palm, dtype=float)
+        return self.radius - np.linalg.norm(p - self.home, axis=-1)
