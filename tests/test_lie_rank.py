@@ -41,7 +41,7 @@ def test_zero_test_structural_zero():
 def test_zero_test_structural_nonzero_names_the_entry():
     t = zero_test(ca.vertcat(X3[0], 0, 2), X3, x0=np.zeros(3))
     assert not t.is_zero and t.method == "structural" and t.nonzero_entries == (2,)
-    assert "entry 3" in t.describe() and "constant 2" in t.describe()
+    assert "entry 3" in t.describe() and "|.| = 2" in t.describe()
 
 
 def test_zero_test_numeric_zero_when_simplification_cannot_tell():

@@ -119,7 +119,11 @@ def sx_to_sympy(expr: ca.SX, x: ca.SX, symbols: Sequence) -> "object":
 
     expr = ca.SX(expr)
     rows, cols = expr.shape
-    return sp.Matrix(rows, cols, lambda i, j: conv(expr[i, j]) if not expr[i, j].is_zero() else 0)
+    def entry(i, j):
+        e = expr[int(i), int(j)]
+        return 0 if e.is_zero() else conv(e)
+
+    return sp.Matrix(rows, cols, entry)
 
 
 def sympy_lie_bracket(f, g, symbols: Sequence):

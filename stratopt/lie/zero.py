@@ -72,7 +72,7 @@ class ZeroTest:
                 return "zero: structurally zero after CasADi simplification"
             return (
                 f"nonzero: structurally, entry {self.nonzero_entries[0] + 1} simplifies to "
-                f"the constant {self.max_abs:g}"
+                f"a nonzero constant (|.| = {self.max_abs:g})"
             )
         where = f"{self.n_points} points" + (f" (seed {self.seed})" if self.seed is not None else "")
         if self.is_zero:

@@ -767,6 +767,12 @@ class StratifiedSystem:
                 if any(f.name == g.name for g, _ in chosen):  # same name, different field
                     f = Field(f"{f.name}@{s.name}", f.expr, f.paper_name)
                 chosen.append((f, s.name))
+        if not chosen:
+            raise SwitchingNotPossibleError(
+                f"{self.name or 'the system'} has no moving-on field"
+                + (" that commutes with every moving-off field" if commuting_only else "")
+                + "; the bottom stratified system (eq. 17) would be empty"
+            )
         return BottomStratifiedSystem(self, tuple(chosen), x)
 
 
