@@ -18,6 +18,7 @@ __all__ = ["main"]
 
 #: sub-command name -> module under ``stratopt.cli``, in the order ``--help`` lists them.
 COMMANDS: dict[str, str] = {
+    "check": "stratopt.cli.check",
     "demo": "stratopt.cli.demo",
     "hand": "stratopt.cli.hand",
     "plan": "stratopt.cli.plan",
