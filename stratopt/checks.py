@@ -47,8 +47,11 @@ Example
 from __future__ import annotations
 
 import math
+import os
+import sys
 import time
 from collections.abc import Callable, Sequence
+from contextlib import contextmanager
 from dataclasses import dataclass, field
 from functools import lru_cache
 from typing import Any
@@ -389,6 +392,33 @@ class _HandGeometry:
     joint_finger: dict
 
 
+@contextmanager
+def _captured_stderr():
+    """Redirect the process's stderr (fd 2) into a buffer: urdfdom prints its parse errors there from C++."""
+    import tempfile
+
+    sys.stderr.flush()
+    saved = os.dup(2)
+    with tempfile.TemporaryFile(mode="w+b") as tmp:
+        os.dup2(tmp.fileno(), 2)
+        box: list[str] = []
+        try:
+            yield box
+        finally:
+            os.dup2(saved, 2)
+            os.close(saved)
+            tmp.seek(0)
+            box.append(tmp.read().decode("utf-8", "replace"))
+
+
+def _first_line(err: BaseException, captured: list[str]) -> str:
+    for text in (str(err), *captured):
+        for line in text.splitlines():
+            if line.strip():
+                return line.strip()
+    return type(err).__name__
+
+
 @lru_cache(maxsize=8)
 def _hand_geometry(urdf: str, tip_frames: tuple[str, ...], name: str, package_dirs: tuple[str, ...],
                    exclude: tuple[str, ...] | None) -> _HandGeometry:
@@ -396,13 +426,17 @@ def _hand_geometry(urdf: str, tip_frames: tuple[str, ...], name: str, package_di
 
     from stratopt.kinematics.hand import Hand
 
-    hand = Hand.from_urdf_string(urdf, tip_frames, name=name, package_dirs=package_dirs)
+    try:
+        with _captured_stderr() as said:
+            hand = Hand.from_urdf_string(urdf, tip_frames, name=name, package_dirs=package_dirs)
+    except InvalidInputError as err:
+        raise PlanFormatError(f"plan field 'hand_urdf': {_first_line(err, said)}") from err
     model = hand.model
     try:
-        gm = pin.buildGeomFromUrdfString(model, urdf, pin.GeometryType.COLLISION, package_dirs=list(package_dirs))
+        with _captured_stderr() as said:
+            gm = pin.buildGeomFromUrdfString(model, urdf, pin.GeometryType.COLLISION, package_dirs=list(package_dirs))
     except Exception as err:  # Pinocchio: RuntimeError/ValueError on missing meshes
-        first = str(err).splitlines()[0] if str(err) else type(err).__name__
-        raise PlanFormatError(f"cannot load the collision geometry of the plan's URDF: {first} "
+        raise PlanFormatError(f"cannot load the collision geometry of the plan's URDF: {_first_line(err, said)} "
                               f"(package_dirs: {list(package_dirs) or 'none'})") from err
     joint_finger = {}
     for f in hand.fingers:
@@ -804,7 +838,8 @@ def check_plan(
     except StratoptError:
         raise
     except (TypeError, ValueError) as err:
-        raise PlanFormatError(f"plan field 'surface' is malformed: {err}") from err
+        raise PlanFormatError(f"plan field 'surface' is malformed ({err}); expected "
+                              "{'kind': 'egg' | 'sphere' | 'ellipsoid', 'params': {name: number}}") from err
     hg = _hand_geometry(plan.hand_urdf, tuple(plan.fingertip_frames), plan.hand_name, tuple(plan.package_dirs),
                         None if exclude_geometries is None else tuple(exclude_geometries))
     hand = hg.hand
