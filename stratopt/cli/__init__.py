@@ -23,6 +23,7 @@ COMMANDS: dict[str, str] = {
     "hand": "stratopt.cli.hand",
     "plan": "stratopt.cli.plan",
     "verify": "stratopt.cli.verify",
+    "view": "stratopt.cli.view",
 }
 
 
