@@ -69,15 +69,15 @@ from stratopt.errors import (
 
 __all__ = [
     "CHECK_NAMES",
-    "CheckResult",
-    "CheckReport",
-    "QuadrantPolicy",
-    "PAPER_QUADRANTS",
-    "check_plan",
-    "grasp_wrenches",
-    "force_closure_quality",
-    "DEFAULT_MESH_RESOLUTION",
     "DEFAULT_CONE_EDGES",
+    "DEFAULT_MESH_RESOLUTION",
+    "PAPER_QUADRANTS",
+    "CheckReport",
+    "CheckResult",
+    "QuadrantPolicy",
+    "check_plan",
+    "force_closure_quality",
+    "grasp_wrenches",
 ]
 
 #: the names of the checks, in report order (a public contract).
@@ -92,7 +92,7 @@ CHECK_NAMES: tuple[str, ...] = (
     "force_closure",
 )
 
-#: (n_u, n_v) of the surface mesh used for link clearance (error ~5e-4 on the egg, measured per run).
+#: (n_u, n_v) of the surface mesh used for link clearance (error 7.5e-4 on the egg, measured per build).
 DEFAULT_MESH_RESOLUTION: tuple[int, int] = (64, 128)
 
 #: edges of the inscribed polyhedral friction cone.

@@ -7,10 +7,10 @@ import subprocess
 import sys
 
 import pytest
+from test_checks import clear_plan, paper_plan
 
 from stratopt.checks import CHECK_NAMES
 from stratopt.cli import main
-from test_checks import clear_plan, paper_plan
 
 
 @pytest.fixture(scope="module")
@@ -147,12 +147,12 @@ def test_malformed_urdf_one_line_in_the_real_process(tmp_path):
     """urdfdom prints its XML errors from C++ onto fd 2: the check captures them, so the
     process still writes exactly one line (an in-process capsys would not see fd 2)."""
     path = _mutated(tmp_path / "urdf.json", hand_urdf="<robot name='x'><link name='a'/>")
-    r = subprocess.run([sys.executable, "-m", "stratopt", "check", str(path)], capture_output=True, text=True)
+    r = subprocess.run([sys.executable, "-m", "stratopt", "check", str(path)], check=False, capture_output=True, text=True)
     assert r.returncode == 2 and r.stdout == ""
     one_line_error(r.stderr, "hand_urdf", "URDF")
 
 
 def test_console_entry_point(plans):
     """The real process: exit code, table on stdout, nothing on stderr."""
-    r = subprocess.run([sys.executable, "-m", "stratopt", "check", str(plans["paper"])], capture_output=True, text=True)
+    r = subprocess.run([sys.executable, "-m", "stratopt", "check", str(plans["paper"])], check=False, capture_output=True, text=True)
     assert r.returncode == 1 and r.stdout.strip().splitlines()[-1] == "FAILED: link_clearance" and r.stderr == ""

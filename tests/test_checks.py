@@ -8,7 +8,7 @@ Two valid plans come from ``tests/plan_factory.make_plan`` (6 deg about [1, 1, 1
 then finger 1 relocated):
 
 * ``paper_plan``: as made, elbow-up grasp, the generated URDF (0.03 link radius).
-  Its distal links run within 0.4 deg of tangent to the egg (a fact measured below),
+  Its distal links run within 0.5 deg of tangent to the egg (a fact measured below),
   so the 0.03-radius link collides with the egg at t = 0: link_clearance fails, every
   other check passes.  The paper ignored link collisions.
 * ``clear_plan``: the same motion from the elbow-down grasp, with 0.01-radius links
@@ -23,11 +23,11 @@ import math
 
 import numpy as np
 import pinocchio as pin
-import pytest
-
 import plan_factory
-from hand_models import Egg, Sphere, paper_hand_urdf
+import pytest
 from plan_factory import _rot, make_plan
+
+from hand_models import Egg, Sphere, paper_hand_urdf
 from stratopt.checks import (
     CHECK_NAMES,
     PAPER_QUADRANTS,
@@ -113,7 +113,7 @@ def test_paper_elbow_up_distal_link_grazes_the_egg_at_t0():
     """At the initial grasp the distal link's axis is ~0.003 from the egg at the edge of the
     fingertip zone, so a 0.03-radius cylinder penetrates by ~0.027: coal's depth agrees with the
     exact surface distance of the cylinder's end (tolerance 2e-3: the mesh error ~7.5e-4 plus the
-    0.4 deg tilt of the link to the surface over the cylinder's radius)."""
+    0.5 deg tilt of the link to the surface over the cylinder's radius)."""
     plan = paper_plan()
     first = _first_samples(plan, 1)
     rep = check_plan(first, checks=["link_clearance"])
@@ -395,7 +395,7 @@ def test_friction_threshold_is_the_tilt_of_the_normal():
     below = check_plan(plan, friction=0.2, checks=["force_closure"])["force_closure"]
     above = check_plan(plan, friction=0.21, checks=["force_closure"])["force_closure"]
     assert 0.2 < mu_crit < 0.21
-    first = lambda r: r.extra["stances"][0]  # noqa: E731
+    first = lambda r: r.extra["stances"][0]
     assert first(below)["stance"] == "S_1234" and first(below)["quality"] < 0 and not below.passed
     assert first(above)["quality"] > 1e-6
 
@@ -534,3 +534,28 @@ def test_plan_not_fitting_its_hand():
         check_plan(plan.with_(object_rotation=R))
     with pytest.raises(InvalidInputError, match="unknown surface kind"):
         check_plan(plan.with_(surface={"kind": "cube"}))
+
+
+def test_another_hand_runs_every_check_without_the_paper_policy():
+    """The Allegro hand (4 fingers x 4 joints, metres): nothing assumes the paper's hand.  The
+    quadrants are not applicable, the fingertip spheres (collision geometry on the tip frames)
+    are left out of link clearance, joints are named from its URDF."""
+    hand = Hand.allegro()
+    T = 3
+    q = np.tile(hand.neutral(), (T, 1))
+    tips = hand.fingertip_positions(q[0])
+    ball = Sphere(0.02)
+    centre = tips[:3].mean(axis=0) + [0.05, 0.0, 0.0]  # a small ball in front of the fingers, clear of them
+    plan = Plan(method="synthetic", times=np.arange(T) * 0.1, q=q, object_position=np.tile(centre, (T, 1)),
+                object_rotation=np.tile(np.eye(3), (T, 1, 1)), surface=ball.to_dict(),
+                in_contact=np.zeros((T, 4), bool), fitted=np.zeros((T, 4, 3)), fingertips_palm=np.tile(tips, (T, 1, 1)),
+                active_input=[""] * T, stratum=["S_none"] * T, segments=[], hand_urdf=hand.urdf,
+                fingertip_frames=list(hand.fingertip_frames), hand_name=hand.name, package_dirs=list(hand.package_dirs))
+    rep = check_plan(plan, sigma_min_threshold=0.01)  # metres per radian: the paper's 0.05 is in link lengths
+    assert not rep["quadrant"].applicable
+    assert sorted(rep.parameters["excluded_geometries"]) == sorted(f"{f}_0" for f in hand.fingertip_frames)
+    assert rep["joint_limits"].passed and rep["joint_limits"].detail.startswith("joint joint_")
+    assert rep["free_tip_outside"].passed and rep["link_clearance"].passed and rep["sigma_min"].passed
+    assert not rep["force_closure"].passed and rep["force_closure"].extra["worst_stance"] == "S_none"
+    np.testing.assert_allclose(rep.worst("free_tip_outside"),
+                               np.min(np.linalg.norm(tips - centre, axis=1)) - ball.radius, atol=1e-12)

@@ -7,8 +7,9 @@ import math
 import numpy as np
 import pytest
 from matplotlib.image import imread
-
 from plan_factory import _rot
+from test_checks import clear_plan
+
 from stratopt.errors import InvalidInputError
 from stratopt.viz.figures import (
     FIGURE_NAMES,
@@ -18,7 +19,6 @@ from stratopt.viz.figures import (
     orientation_angles,
     write_figures,
 )
-from test_checks import clear_plan
 
 PNG_MAGIC = b"\x89PNG\r\n\x1a\n"
 

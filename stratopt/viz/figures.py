@@ -31,12 +31,12 @@ from stratopt.errors import InvalidInputError
 from stratopt.io import check_writable, write_bytes_atomic
 
 __all__ = [
-    "figure_orientation_and_fitted",
-    "figure_joint_angles",
-    "figure_contacts_3d",
-    "write_figures",
-    "orientation_angles",
     "FIGURE_NAMES",
+    "figure_contacts_3d",
+    "figure_joint_angles",
+    "figure_orientation_and_fitted",
+    "orientation_angles",
+    "write_figures",
 ]
 
 #: file names written by :func:`write_figures`.
