@@ -112,6 +112,23 @@ class Surface(ABC):
     def implicit_value(self, p: np.ndarray) -> np.ndarray:
         """Implicit function F(p), negative inside; ``p`` (..., 3) in the object frame."""
 
+    def implicit_expr(self, p, smooth: bool = False):
+        r"""The implicit function as a CasADi expression of an object-frame point ``p`` (3, 1).
+
+        ``smooth=False`` is :meth:`implicit_value` itself (same value everywhere, for
+        evaluation); ``smooth=True`` is a C^1 function with the same sign and the same
+        zero set, for use inside an NLP (no ``sqrt`` of zero, no ``asin`` at +-1).  See
+        each surface for the formula.
+
+        Parameters
+        ----------
+        p : casadi.SX or casadi.MX, shape (3, 1)
+            Point in the object frame [length].
+        smooth : bool
+            Return the smooth surrogate instead of the exact implicit function.
+        """
+        raise NotImplementedError(f"{type(self).__name__} has no CasADi implicit function")
+
     @abstractmethod
     def params(self) -> dict[str, float]:
         """The parameters that define this surface (for JSON)."""
@@ -389,6 +406,37 @@ class Egg(Surface):
     def implicit_value(self, p):
         return _surface_of_revolution_implicit(p, math.pi / 2, lambda u: (1 + u / math.pi) * np.cos(u))
 
+    def implicit_expr(self, p, smooth: bool = False):
+        r"""CasADi form of the egg's implicit function (see :meth:`Surface.implicit_expr`).
+
+        With :math:`s = 2 z/\pi` and :math:`\rho(u) = (1 + u/\pi)\cos u`:
+
+        * ``smooth=False``: :math:`r - \rho(\arcsin s)` for :math:`|s| < 1` and
+          :math:`\max(r - \rho, 0) + (|s| - 1)\pi/2` beyond, exactly
+          :meth:`implicit_value`.  Its gradient is unbounded on the z axis (r = 0) and at
+          the poles (:math:`\arcsin'(\pm 1) = \infty`): evaluate it, do not
+          differentiate it there.
+        * ``smooth=True``: :math:`G/2` with
+          :math:`G = x^2 + y^2 - (1 + \arcsin(\bar s)/\pi)^2 (1 - s^2)`, where
+          :math:`\bar s` is s clipped to :math:`\pm(1 - 10^{-9})`.  Since
+          :math:`\rho(\arcsin s)^2 = (1 + \arcsin(s)/\pi)^2 (1 - s^2)`, G has the
+          sign of :math:`r - \rho` (it is :math:`(r - \rho)(r + \rho)`) and the same
+          zero set; it is C^1 everywhere (:math:`\partial G/\partial s \to 9/2` from
+          both sides at :math:`s = 1`) and beyond the poles
+          :math:`G = r^2 + (1 \pm 1/2)^2 (s^2 - 1) > 0`.  Near the equator
+          (:math:`\rho \approx 1`) G/2 is first-order equal to :math:`r - \rho`.
+        """
+        h = math.pi / 2
+        s = p[2] / h
+        if smooth:
+            lim = 1.0 - 1e-9
+            a = ca.asin(ca.fmin(ca.fmax(s, -lim), lim))
+            return 0.5 * (p[0] ** 2 + p[1] ** 2 - (1 + a / ca.pi) ** 2 * (1 - s**2))
+        r = ca.sqrt(p[0] ** 2 + p[1] ** 2)
+        u = ca.asin(ca.fmin(ca.fmax(s, -1.0), 1.0))
+        f = r - (1 + u / ca.pi) * ca.cos(u)
+        return ca.if_else(ca.fabs(s) < 1.0, f, ca.fmax(f, 0.0) + (ca.fabs(s) - 1.0) * h + 1e-300)
+
     def params(self):
         return {}
 
@@ -415,6 +463,13 @@ class Sphere(Surface):
 
     def implicit_value(self, p):
         return np.linalg.norm(np.asarray(p, dtype=float), axis=-1) - self.radius
+
+    def implicit_expr(self, p, smooth: bool = False):
+        r"""CasADi form: :math:`\lVert p\rVert - r`; ``smooth=True``: :math:`(\lVert p\rVert^2 - r^2)/(2r)`
+        (same sign and zero set, first-order equal on the sphere, smooth at p = 0)."""
+        if smooth:
+            return (ca.dot(p, p) - self.radius**2) / (2 * self.radius)
+        return ca.norm_2(p) - self.radius
 
     def params(self):
         return {"radius": self.radius}
@@ -443,6 +498,16 @@ class Ellipsoid(Surface):
         p = np.asarray(p, dtype=float)
         q = (p[..., 0] / self.a) ** 2 + (p[..., 1] / self.b) ** 2 + (p[..., 2] / self.c) ** 2
         return (np.sqrt(q) - 1.0) * min(self.a, self.b, self.c)
+
+    def implicit_expr(self, p, smooth: bool = False):
+        r"""CasADi form: :math:`(\sqrt{Q} - 1)\min(a, b, c)` with
+        :math:`Q = (x/a)^2 + (y/b)^2 + (z/c)^2`; ``smooth=True``: :math:`(Q - 1)\min(a, b, c)/2`
+        (same sign and zero set, first-order equal on the surface, smooth at p = 0)."""
+        q = (p[0] / self.a) ** 2 + (p[1] / self.b) ** 2 + (p[2] / self.c) ** 2
+        m = min(self.a, self.b, self.c)
+        if smooth:
+            return 0.5 * (q - 1.0) * m
+        return (ca.sqrt(q) - 1.0) * m
 
     def params(self):
         return {"a": self.a, "b": self.b, "c": self.c}
