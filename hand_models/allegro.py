@@ -49,5 +49,7 @@ def allegro_urdf_path(side: str = "right") -> Path:
 
 
 def allegro_package_dir(side: str = "right") -> Path:
-    """The ``robots`` folder to pass to Pinocchio as package dir (resolves ``package://`` meshes)."""
-    return allegro_urdf_path(side).parents[2]
+    """The folder to pass to Pinocchio as package dir: the URDF's mesh URIs read
+    ``package://example-robot-data/robots/allegro_hand_description/meshes/...``, so
+    this is the ``share`` folder that holds ``example-robot-data``."""
+    return allegro_urdf_path(side).parents[4]

@@ -20,8 +20,17 @@ of :math:`\partial p/\partial \bar q_3`: no forward kinematics can produce it, s
 mixed partials disagree with column 2 (:func:`paper_jacobian_eq3` reproduces the
 printed matrix so that a test can show it; see ``docs/paper_notes.md``).
 
-Joint limits are :math:`[-\pi, \pi]`; at the initial grasp the elbow-down posture has
-:math:`\bar q_2` only about 12 degrees from :math:`\pi`, so the limits are tight there.
+The paper gives no joint limits.  At the initial grasp the elbow-down posture has
+:math:`\bar q_2 \approx 168^\circ`, only 12 degrees from :math:`\pi`, so limits of
+:math:`\pm\pi` on joint 2 would put the seam of that revolute joint right next to the
+posture that keeps the distal link clear of the egg (the elbow-up distal link lies
+within half a degree of tangent to the egg).  The generated hand therefore turns
+joint 2 in :math:`[-\pi/2, 3\pi/2]` (joints 1 and 3 in :math:`[-\pi, \pi]`); pass
+``lower=-pi, upper=pi`` for the symmetric ranges.
+
+Geometry: links are thin capsules (radius 0.005 for unit links: the clearance check
+of issue 5 fails from about 30 degrees on with radius 0.01), joints and fingertips are
+spheres of radius 0.03.
 """
 
 from __future__ import annotations
@@ -41,6 +50,7 @@ __all__ = [
     "paper_jacobian_eq3",
     "paper_finger_ik",
     "PAPER_TIP_FRAMES",
+    "PAPER_JOINT_LIMITS",
 ]
 
 
@@ -63,21 +73,42 @@ PAPER_FINGER_BASES: tuple[np.ndarray, ...] = (
 PAPER_TIP_FRAMES: tuple[str, ...] = tuple(f"finger{i}_tip" for i in range(1, 5))
 
 
+#: default joint ranges [rad] of joints 1-3 (see the module docstring).
+PAPER_JOINT_LIMITS: tuple[tuple[float, float], ...] = (
+    (-math.pi, math.pi),
+    (-math.pi / 2, 3 * math.pi / 2),
+    (-math.pi, math.pi),
+)
+
+
 def paper_hand_spec(
     link_length: float = 1.0,
-    link_radius: float = 0.03,
+    link_radius: float = 0.005,
     tip_radius: float = 0.03,
-    lower: float = -math.pi,
-    upper: float = math.pi,
+    joint_radius: float = 0.03,
+    tip_exclusion: float = 0.1,
+    joint_limits=PAPER_JOINT_LIMITS,
+    lower: float | None = None,
+    upper: float | None = None,
 ) -> HandSpec:
-    """The :class:`~hand_models.urdf.HandSpec` of the paper's hand (see module docstring)."""
+    """The :class:`~hand_models.urdf.HandSpec` of the paper's hand (see module docstring).
+
+    ``joint_limits`` holds three (lower, upper) pairs [rad] for joints 1-3 (every finger
+    alike); ``lower``/``upper``, when given, set one range for all three joints instead
+    (e.g. ``lower=-pi, upper=pi``).
+    """
     up = _T(np.eye(3), [0, 0, link_length])
+    if lower is not None or upper is not None:
+        joint_limits = [(-math.pi if lower is None else lower, math.pi if upper is None else upper)] * 3
+    lims = [tuple(map(float, lu)) for lu in joint_limits]
+    if len(lims) != 3:
+        raise ValueError(f"joint_limits needs 3 (lower, upper) pairs, got {len(lims)}")
     fingers = []
     for base in PAPER_FINGER_BASES:
         joints = (
-            JointSpec(origin=base, axis=(0.0, 0.0, 1.0), lower=lower, upper=upper),
-            JointSpec(origin=np.eye(4), axis=(0.0, 1.0, 0.0), lower=lower, upper=upper),
-            JointSpec(origin=up, axis=(0.0, -1.0, 0.0), lower=lower, upper=upper),
+            JointSpec(origin=base, axis=(0.0, 0.0, 1.0), lower=lims[0][0], upper=lims[0][1]),
+            JointSpec(origin=np.eye(4), axis=(0.0, 1.0, 0.0), lower=lims[1][0], upper=lims[1][1]),
+            JointSpec(origin=up, axis=(0.0, -1.0, 0.0), lower=lims[2][0], upper=lims[2][1]),
         )
         fingers.append(FingerSpec(joints=joints, tip=up))
     return HandSpec(
@@ -85,9 +116,10 @@ def paper_hand_spec(
         fingers=tuple(fingers),
         link_radius=link_radius,
         tip_radius=tip_radius,
-        joint_radius=link_radius,
+        joint_radius=joint_radius,
         mount_radius=0.08,
         mount_height=0.06,
+        tip_exclusion=tip_exclusion,
     )
 
 

@@ -122,7 +122,7 @@ def solve_grasp(hand: Hand, surface: Surface, contacts, R_palm_object=None, p_pa
     """Joint configuration putting every fingertip on its contact (fitted coordinates (F, 3)).
 
     3-joint fingers: every IK branch is enumerated and one chosen by ``posture``
-    (:func:`choose_branch`).  Redundant fingers: damped Newton from ``q_start``
+    (:func:`choose_branch`): one posture for all fingers or a sequence, one per finger.  Redundant fingers: damped Newton from ``q_start``
     (default mid-range) with the null space pulled to mid-range.
 
     Raises
@@ -138,10 +138,13 @@ def solve_grasp(hand: Hand, surface: Surface, contacts, R_palm_object=None, p_pa
     targets = object2palm(surface, R, p_o, contacts)
     q = hand.neutral() if q_start is None else np.asarray(q_start, dtype=float).copy()
     branches, chosen = [], []
+    postures = (posture,) * hand.n_fingers if isinstance(posture, str) else tuple(posture)
+    if len(postures) != hand.n_fingers:
+        raise InvalidInputError(f"give one posture or one per finger ({hand.n_fingers}), got {len(postures)}")
     for f in hand.fingers:
         if f.n_joints == 3:
             br = hand.ik_branches(f.index, targets[f.index - 1])
-            k = choose_branch(hand, f.index, br, q, posture)
+            k = choose_branch(hand, f.index, br, q, postures[f.index - 1])
             q = hand.set_finger(q, f.index, br[k])
             branches.append(br)
             chosen.append(k)

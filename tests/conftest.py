@@ -15,6 +15,14 @@ def paper_hand() -> Hand:
 
 
 @pytest.fixture(scope="session")
+def symmetric_paper_hand() -> Hand:
+    """The paper's hand with every joint in [-pi, pi] (the ranges the issue's facts use)."""
+    import math
+
+    return Hand.paper(lower=-math.pi, upper=math.pi)
+
+
+@pytest.fixture(scope="session")
 def allegro_hand() -> Hand:
     return Hand.allegro()
 

@@ -27,11 +27,14 @@ def _rot(axis, angle):
 
 
 def make_plan(angle_deg: float = 6.0, axis=(1.0, 1.0, 1.0), lift: float = 0.15, n_rot: int = 30,
-              n_reloc: int = 30, du: float = 0.0, dv: float = 0.08) -> Plan:
-    hand = Hand.paper()
+              n_reloc: int = 30, du: float = 0.0, dv: float = 0.08, posture: str = "elbow_down",
+              **urdf_kwargs) -> Plan:
+    """``posture`` is the initial grasp's; ``urdf_kwargs`` go to :func:`paper_hand_urdf` (e.g. link_radius)."""
+    urdf = paper_hand_urdf(**urdf_kwargs)
+    hand = Hand.from_urdf_string(urdf, [f"finger{i}_tip" for i in range(1, 5)], name="paper")
     egg = Egg()
     contacts = diagonal_contacts(egg)
-    q = solve_grasp(hand, egg, contacts).q
+    q = solve_grasp(hand, egg, contacts, posture=posture).q
     rows = []  # (t, q, R, in_contact, fitted, active, stratum)
     t = 0.0
     dt = 0.01
@@ -85,7 +88,7 @@ def make_plan(angle_deg: float = 6.0, axis=(1.0, 1.0, 1.0), lift: float = 0.15, 
             {"index": 1, "kind": "relocation", "t_start": rows[n_rot + 1][0], "t_end": rows[-1][0],
              "stratum": "S_234", "finger": 1, "subsegment": 0, "active_input": "z_1,v_1,z_1"},
         ],
-        hand_urdf=paper_hand_urdf(),
+        hand_urdf=urdf,
         fingertip_frames=list(hand.fingertip_frames),
         hand_name="paper",
         task={"axis": list(axis), "angle_deg": angle_deg},

@@ -53,19 +53,14 @@ LIFT = 0.15
 
 @functools.cache
 def paper_plan() -> Plan:
-    return make_plan()
+    """make_plan() from the elbow-up grasp with 0.03-radius links: the distal links graze the egg."""
+    return make_plan(posture="elbow_up", link_radius=0.03)
 
 
 @functools.cache
 def clear_plan() -> Plan:
-    """make_plan() from the elbow-down grasp, with 0.01-radius links: every check passes."""
-    original = plan_factory.solve_grasp
-    plan_factory.solve_grasp = functools.partial(solve_grasp, posture="elbow_down")
-    try:
-        plan = make_plan()
-    finally:
-        plan_factory.solve_grasp = original
-    return plan.with_(hand_urdf=paper_hand_urdf(link_radius=0.01, tip_radius=0.01))
+    """make_plan() with the project's defaults (elbow-down grasp, thin links): every check passes."""
+    return make_plan()
 
 
 @functools.cache

@@ -16,7 +16,8 @@ from stratopt.kinematics.symbolic import SymbolicHand
 FD_TOL = 1e-8  # central differences, h = 1e-6
 
 
-def test_sigma_min_and_margins(paper_hand, rng):
+def test_sigma_min_and_margins(symmetric_paper_hand, rng):
+    paper_hand = symmetric_paper_hand
     q = rng.uniform(-3, 3, 12)
     s = paper_hand.sigma_min(q)
     for f, J in zip(paper_hand.fingers, paper_hand.fingertip_jacobians(q)):

@@ -31,8 +31,12 @@ def test_urdf_names_and_structure():
         np.testing.assert_allclose(M.rotation, T[:3, :3], atol=1e-15)
         np.testing.assert_allclose(M.translation, T[:3, 3], atol=1e-15)
         assert model.joints[j].shortname() == "JointModelRZ"
-    np.testing.assert_allclose(model.lowerPositionLimit, -math.pi)
-    np.testing.assert_allclose(model.upperPositionLimit, math.pi)
+    # joint 2 turns in [-pi/2, 3pi/2] so that the elbow-down posture (q2 ~ 168 deg) is not at the seam
+    np.testing.assert_allclose(model.lowerPositionLimit, np.tile([-math.pi, -math.pi / 2, -math.pi], 4))
+    np.testing.assert_allclose(model.upperPositionLimit, np.tile([math.pi, 3 * math.pi / 2, math.pi], 4))
+    sym = pin.buildModelFromXML(paper_hand_urdf(lower=-math.pi, upper=math.pi))
+    np.testing.assert_allclose(sym.lowerPositionLimit, -math.pi)
+    np.testing.assert_allclose(sym.upperPositionLimit, math.pi)
 
 
 def test_urdf_has_link_and_tip_geometry():
@@ -96,8 +100,12 @@ def test_eq3_column_3_is_no_derivative(rng):
     assert worst > 0.1  # the integrability condition fails by O(1), not by round-off
 
 
-def test_initial_grasp_facts(paper_hand, egg):
-    """Facts of the issue: q1 = 45 deg, two postures each with a q1 - 180 copy, sigma_min 0.4035, ..."""
+def test_initial_grasp_facts(symmetric_paper_hand, egg):
+    """Facts of the issue: q1 = 45 deg, two postures each with a q1 - 180 copy, sigma_min 0.4035, ...
+
+    Taken with every joint in [-pi, pi], the ranges the facts speak of.
+    """
+    paper_hand = symmetric_paper_hand
     s = 1 / math.sqrt(2)
     targets = np.array([[s, s, 0], [s, -s, 0], [-s, s, 0], [-s, -s, 0]])
     for i, target in enumerate(targets, start=1):
@@ -116,8 +124,9 @@ def test_initial_grasp_facts(paper_hand, egg):
     assert math.pi / 2 > math.sqrt(2)
 
 
-def test_numeric_ik_branches_equal_closed_form(paper_hand, rng):
+def test_numeric_ik_branches_equal_closed_form(symmetric_paper_hand, rng):
     """Multi-start numeric IK (Pinocchio) vs the closed-form solution, on random reachable targets."""
+    paper_hand = symmetric_paper_hand
     checked = 0
     for _ in range(30):
         i = int(rng.integers(1, 5))

@@ -190,7 +190,7 @@ def test_semi_constant_distance_keeps_height():
         i = s["finger"]
         for k in range(k0, k1 + 1):
             z = egg.project(plan.object_rotation[k].T @ plan.fingertips_palm[k, i - 1], guess=plan.fitted[k, i - 1])[2]
-            assert z == pytest.approx(0.1, abs=1e-9)
+            assert z == pytest.approx(ReorientationTask().lift, abs=1e-9)
 
 
 def test_fitted_stratified_reaches_target_contacts():

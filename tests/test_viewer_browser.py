@@ -18,7 +18,12 @@ How a screenshot is judged (800 x 600, software WebGL through SwiftShader):
   the static page of the last sample, and that picture differs from sample 0;
 * ``stratopt view --serve`` in the browser shows the same scene as the exported page.
 
-Measured once (paper hand, ``make_plan()``): the scene changes 22 % of the pixels, the
+The fixture is ``make_plan(posture="elbow_up", link_radius=0.03)``: links six times
+thicker than the project's default (0.005, chosen for the clearance check), so that
+the hand covers enough pixels at 800x600 to be told from the background; the viewer
+draws whatever the URDF says, so this tests the same code path.
+
+Measured once on that fixture: the scene changes 22 % of the pixels, the
 object region is 20 % (median RGB 200, 186, 142), the hand region 2.6 % (median 111,
 119, 124); the thresholds below sit well inside those numbers.
 """
@@ -107,14 +112,15 @@ def orange(img: np.ndarray) -> int:
     return int(np.count_nonzero((r - g > 60) & (g - b > 40) & (r > 180)))
 
 
+FIXTURE = {"posture": "elbow_up", "link_radius": 0.03}  # see the module docstring
 RELOCATING = 60  # a sample of make_plan() where finger 1 is in the air (z_1 done, v_1 starting)
 
 
 @pytest.fixture(scope="module")
 def shots(chromium, tmp_path_factory) -> dict[str, np.ndarray]:
     """Every exported page's screenshot, taken in one parallel batch."""
-    plan = make_plan()
-    turn = make_plan(angle_deg=30, dv=0.4, lift=0.3)  # its last pose clearly differs from the first
+    plan = make_plan(**FIXTURE)
+    turn = make_plan(angle_deg=30, dv=0.4, lift=0.3, **FIXTURE)  # its last pose clearly differs from the first
     assert not plan.in_contact[RELOCATING, 0]
     return shoot_pages(chromium, {
         "empty": page(plan, empty=True),
@@ -154,7 +160,7 @@ def test_timeline_plays_to_the_last_sample(shots):
 
 
 def test_served_page_shows_the_same_scene(chromium, shots, tmp_path):
-    plan_file = make_plan().save(tmp_path / "plan.json")
+    plan_file = make_plan(**FIXTURE).save(tmp_path / "plan.json")
     proc, url = start_server(plan_file, "--no-autoplay")
     try:
         served = screenshot(chromium, url, tmp_path / "served.png")

@@ -29,11 +29,13 @@ def add_parser(sub) -> None:
     p.add_argument("--axis", nargs=3, type=_finite, metavar=("X", "Y", "Z"), default=[1.0, 1.0, 1.0],
                    help="palm-frame rotation axis (default 1 1 1)")
     p.add_argument("--angle", type=_finite, metavar="DEG", default=30.0, help="rotation angle [deg] (default 30)")
-    p.add_argument("--max-segment", type=_finite, metavar="DEG", default=3.0,
-                   help="largest subsegment [deg] (default 3)")
+    p.add_argument("--max-segment", type=_finite, metavar="DEG", default=2.0,
+                   help="largest subsegment [deg] (default 2)")
     p.add_argument("--relocation", choices=RELOCATIONS, default="straight",
                    help="semi-stratified relocation path (default straight)")
-    p.add_argument("--lift", type=_finite, default=0.1, help="relocation lift height [link lengths] (default 0.1)")
+    p.add_argument("--lift", type=_finite, default=0.05, help="relocation lift height [link lengths] (default 0.05)")
+    p.add_argument("--posture", choices=("elbow_down", "elbow_up"), default="elbow_down",
+                   help="initial finger posture (default elbow_down: the elbow-up distal link grazes the egg)")
     p.add_argument("--dt", type=_finite, default=0.01, help="sample period [s] (default 0.01)")
     p.add_argument("--friction", type=_finite, default=0.5, help="friction coefficient for force closure (default 0.5)")
     p.add_argument("--no-check", action="store_true", help="write the plan even if a check fails")
@@ -53,7 +55,7 @@ def run(args: argparse.Namespace) -> int:
     task = ReorientationTask(axis=tuple(args.axis), angle_deg=args.angle, max_segment_deg=args.max_segment,
                              lift=args.lift)
     plan = plan_reorientation(
-        args.method, task, relocation=args.relocation, dt=args.dt, check=False,
+        args.method, task, relocation=args.relocation, dt=args.dt, check=False, posture=args.posture,
         progress=lambda msg: print(f"  ... {msg}", file=sys.stderr, flush=True),
     )
     from stratopt.checks import check_plan

@@ -335,11 +335,15 @@ class Hand:
         return np.array(J[:3, f.idx_v])
 
     def solve_finger_ik(self, i: int, p_palm, q_start, *, tol: float = 1e-12, max_iter: int = 100,
-                        respect_limits: bool = True, damping: float = 1e-9, null_target=None) -> np.ndarray:
+                        respect_limits: bool = True, damping: float = 1e-9, null_target=None,
+                        wrap: bool = True) -> np.ndarray:
         """Damped Newton IK of finger ``i`` to the palm-frame point ``p_palm`` from ``q_start`` (nq,).
 
         Only finger ``i``'s joints change.  Redundant fingers move in the null space
-        toward ``null_target`` (default: joint mid-range).  Returns the full q (nq,).
+        toward ``null_target`` (default: joint mid-range).  With ``wrap`` a revolute
+        angle outside its limits is replaced by its copy +-2 pi inside them (right for
+        enumerating IK branches, wrong for continuing a trajectory, where it would hide
+        a limit crossing).  Returns the full q (nq,).
 
         Raises
         ------
@@ -375,7 +379,7 @@ class Hand:
             q, r = q_try, r_try
         # a revolute angle outside its limits may have a copy q +- 2 pi inside them
         for k, (iq, rev) in enumerate(zip(f.idx_q, f.revolute)):
-            if rev:
+            if rev and wrap:
                 for shift in (-2 * np.pi, 2 * np.pi):
                     if not lo[k] <= q[iq] <= hi[k] and lo[k] <= q[iq] + shift <= hi[k]:
                         q[iq] += shift

@@ -161,7 +161,7 @@ def plan_reorientation(
     surface: Surface | None = None,
     policy: ContactPolicy | None = None,
     relocation: str = "straight",
-    posture: str = "elbow_up",
+    posture="elbow_down",
     q_start=None,
     dt: float = 0.01,
     check: bool = True,
@@ -172,10 +172,11 @@ def plan_reorientation(
 
     Parameters
     ----------
-    task : ReorientationTask, default ``ReorientationTask()`` (30 deg about [1, 1, 1]).
+    task : ReorientationTask, default ``ReorientationTask()`` (30 deg about [1, 1, 1], 2 deg subsegments).
     hand, surface, policy : default the paper's hand, the egg (eq. 1), the quadrant policy.
     relocation : {"straight", "constant-distance"}, semi-stratified only.
-    posture : initial grasp posture ("elbow_up" or "elbow_down") for 3-joint fingers.
+    posture : initial grasp posture for 3-joint fingers, one for all or one per finger:
+        "elbow_down" (default: keeps the distal links clear of the egg) or "elbow_up".
     q_start : (nq,), optional; where the IK of redundant fingers starts (their grasp posture).
     dt : sample period [s].
     check : run :func:`stratopt.checks.check_plan` and raise if any check fails.

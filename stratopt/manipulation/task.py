@@ -48,9 +48,9 @@ class ReorientationTask:
 
     axis: tuple = (1.0, 1.0, 1.0)
     angle_deg: float = 30.0
-    max_segment_deg: float = 3.0
+    max_segment_deg: float = 2.0
     target_contacts: tuple | None = None
-    lift: float = 0.1
+    lift: float = 0.05
     region_margin: float = 0.02
     R_start: np.ndarray = field(default_factory=lambda: np.eye(3))
     p_object: np.ndarray = field(default_factory=lambda: np.zeros(3))

@@ -132,7 +132,7 @@ class Samples:
 def sample_phases(hand: Hand, surface: Surface, phases: list[Phase], q0: np.ndarray, R0: np.ndarray,
                   uvz0: np.ndarray, p_object=None, *, dt: float = 0.01, speed: float = 1.0,
                   max_joint_step: float = 0.25, t0: float = 0.0, null_gain: float = 1.0) -> Samples:
-    """Sample ``phases`` at ``dt`` [s] and solve the joint angles (see the module docstring).
+    r"""Sample ``phases`` at ``dt`` [s] and solve the joint angles (see the module docstring).
 
     Each phase lasts ``max(length / speed, dt)`` seconds (the fictitious inputs have
     unit magnitude, Algorithm 1 step 4), rounded up to a whole number of samples.
@@ -189,7 +189,7 @@ def sample_phases(hand: Hand, surface: Surface, phases: list[Phase], q0: np.ndar
                 q_pred = q + h * _joint_rates(hand, q, surface, ph, R, uvz, p_o, duration, override, targets, null)
                 q_new = q_pred
                 for i in moving:
-                    q_new = hand.solve_finger_ik(i, targets[i - 1], q_new)
+                    q_new = hand.solve_finger_ik(i, targets[i - 1], q_new, wrap=False)
             except (IKError, SingularConfigurationError, SurfaceSingularityError) as err:
                 raise InfeasibleTaskError(f"joint trajectory fails at {where}: {err}") from err
             jump = float(np.max(np.abs(q_new - q)))
