@@ -336,11 +336,12 @@ class Hand:
 
     def solve_finger_ik(self, i: int, p_palm, q_start, *, tol: float = 1e-12, max_iter: int = 100,
                         respect_limits: bool = True, damping: float = 1e-9, null_target=None,
-                        wrap: bool = True) -> np.ndarray:
+                        wrap: bool = True, null_gain: float = 0.5) -> np.ndarray:
         """Damped Newton IK of finger ``i`` to the palm-frame point ``p_palm`` from ``q_start`` (nq,).
 
         Only finger ``i``'s joints change.  Redundant fingers move in the null space
-        toward ``null_target`` (default: joint mid-range).  With ``wrap`` a revolute
+        toward ``null_target`` (default: joint mid-range) with gain ``null_gain`` while
+        the residual exceeds 1e-6 (0 turns it off: pure Gauss-Newton).  With ``wrap`` a revolute
         angle outside its limits is replaced by its copy +-2 pi inside them (right for
         enumerating IK branches, wrong for continuing a trajectory, where it would hide
         a limit crossing).  Returns the full q (nq,).
@@ -363,11 +364,11 @@ class Hand:
             J = self._finger_jacobian(f, q)
             JJt = J @ J.T + damping * np.eye(3)
             dq = -J.T @ np.linalg.solve(JJt, r)
-            if J.shape[1] > 3 and n0 > 1e-8:
+            if J.shape[1] > 3 and n0 > 1e-6 and null_gain > 0:
                 # posture term in the null space; dropped for the final Newton polish,
-                # where its second-order effect would stall convergence below 1e-8
+                # where its second-order effect would stall convergence
                 N = np.eye(J.shape[1]) - J.T @ np.linalg.solve(JJt, J)
-                dq = dq + 0.5 * N @ (null_target[f.idx_q] - q[f.idx_q])
+                dq = dq + null_gain * N @ (null_target[f.idx_q] - q[f.idx_q])
             step = 1.0
             while True:  # backtracking on the residual norm (FK only)
                 q_try = q.copy()

@@ -189,7 +189,7 @@ def sample_phases(hand: Hand, surface: Surface, phases: list[Phase], q0: np.ndar
                 q_pred = q + h * _joint_rates(hand, q, surface, ph, R, uvz, p_o, duration, override, targets, null)
                 q_new = q_pred
                 for i in moving:
-                    q_new = hand.solve_finger_ik(i, targets[i - 1], q_new, wrap=False)
+                    q_new = hand.solve_finger_ik(i, targets[i - 1], q_new, wrap=False, null_gain=0.0)
             except (IKError, SingularConfigurationError, SurfaceSingularityError) as err:
                 raise InfeasibleTaskError(f"joint trajectory fails at {where}: {err}") from err
             jump = float(np.max(np.abs(q_new - q)))
