@@ -79,11 +79,13 @@ def test_hall_elements_are_independent_in_the_free_lie_algebra(m, max_degree):
 def test_definition_13_as_printed_overcounts_and_is_dependent():
     # Definition 13 as printed ("B_l <= B_r") admits [g1,[g2,[g1,g2]]] besides the P. Hall
     # elements of degree 4: 4 elements where Witt's formula gives 3, and they are dependent.
-    printed = hall_basis(2, 4, rule="as_printed")
+    printed = hall_basis(2, 5, rule="as_printed")
     assert printed.counts()[:3] == [2, 1, 2]
     assert printed.counts()[3] == 4 and witt_dimension(2, 4) == 3
     assert _degree_rank(printed.of_degree(4)) == 3
-    p_hall = {e.label for e in hall_basis(2, 4).of_degree(4)}
+    assert printed.counts()[4] == 10 and witt_dimension(2, 5) == 6
+    assert _degree_rank(printed.of_degree(5)) == 6
+    p_hall = {e.label for e in hall_basis(2, 5).of_degree(4)}
     extra = {e.label for e in printed.of_degree(4)} - p_hall
     assert extra == {"[g1,[g2,[g1,g2]]]"}
 

@@ -73,14 +73,26 @@ SYSTEMS: dict[str, tuple[str, dict]] = {
 }
 
 
-def build_system(name: str, *, n_fingers: int = 4, strata: str = "paper") -> StratifiedSystem:
-    """The model called ``name`` (``"palm"``, ``"palm_so3"`` or ``"fitted"``)."""
+def build_system(
+    name: str, *, n_fingers: int = 4, strata: str = "paper", lie_order: int | None = None
+) -> StratifiedSystem:
+    """The model called ``name`` (``"palm"``, ``"palm_so3"`` or ``"fitted"``).
+
+    ``lie_order`` overrides the highest iterated Lie derivative of the classification
+    (:class:`~stratopt.strata.stratified.StratifiedSystem`, default 4).
+    """
     if name not in SYSTEMS:
         raise InvalidInputError(f"unknown system {name!r}; valid systems: {', '.join(SYSTEMS)}")
     model, kwargs = SYSTEMS[name]
     if model == "palm":
-        return palm_system(n_fingers, strata=strata, **kwargs)
-    return fitted_system(n_fingers, strata=strata, **kwargs)
+        sysm = palm_system(n_fingers, strata=strata, **kwargs)
+    else:
+        sysm = fitted_system(n_fingers, strata=strata, **kwargs)
+    if lie_order is not None:
+        if not isinstance(lie_order, int) or lie_order < 1:
+            raise InvalidInputError(f"lie_order must be an integer >= 1, got {lie_order!r}")
+        sysm.lie_order = lie_order
+    return sysm
 
 
 # ---------------------------------------------------------------- Proposition 1
@@ -446,20 +458,22 @@ class SystemReport:
         }
 
 
-def verify_system(name: str, *, n_fingers: int = 4) -> SystemReport:
+def verify_system(name: str, *, n_fingers: int = 4, lie_order: int | None = None) -> SystemReport:
     """Compute every claim ``stratopt verify`` reports for the system ``name``.
 
     Parameters
     ----------
     name : {"palm", "palm_so3", "fitted"}
     n_fingers : int
+    lie_order : int, optional
+        See :func:`build_system` (default: the systems' own, 4).
 
     Returns
     -------
     SystemReport
     """
     t0 = time.perf_counter()
-    sysm = build_system(name, n_fingers=n_fingers, strata="paper")
+    sysm = build_system(name, n_fingers=n_fingers, strata="paper", lie_order=lie_order)
     x0 = sysm.initial_state
     pairs = sysm.pairs(x0)
     switching = all(p.commute for p in pairs)
@@ -469,7 +483,7 @@ def verify_system(name: str, *, n_fingers: int = 4) -> SystemReport:
     b_exprs = list(bottom.system.fields)
     b_rank = rank_at(b_exprs, bottom.system.state, xr)
     b_closure = involutive_closure(b_exprs, bottom.system.state, xr, names=bottom.system.field_names, seed=sysm.seed)
-    full = build_system(name, n_fingers=n_fingers, strata="all")
+    full = build_system(name, n_fingers=n_fingers, strata="all", lie_order=lie_order)
     th_all = theorem1(full, full.initial_state)
     th_paper = theorem1(full, full.initial_state, strata=sysm.stratum_names)
     prop1 = proposition1_brackets(sysm, x0) if sysm.metadata.get("model") == "palm" else None

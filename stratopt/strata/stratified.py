@@ -361,10 +361,17 @@ class StratifiedSystem:
                 raise InvalidInputError(f"stratum {s.name} has duplicate field names {names}")
             fields = []
             for f in s.fields:
-                expr = _column(f.expr, n, f"field {f.name} of {s.name}")
-                check_depends(expr, f"field {f.name} of {s.name}")
-                fields.append(Field(f.name, expr, f.paper_name))
-            checked.append(Stratum(s.name, frozenset(int(k) for k in s.active), tuple(fields)))
+                expr = f.expr if isinstance(f.expr, ca.SX) and f.expr.shape == (n, 1) else _column(
+                    f.expr, n, f"field {f.name} of {s.name}"
+                )
+                fields.append(f if expr is f.expr else Field(f.name, expr, f.paper_name))
+            if fields and not set(map(str, ca.symvar(ca.horzcat(*[f.expr for f in fields])))) <= state_syms:
+                for f in fields:  # find the culprit for the message
+                    check_depends(f.expr, f"field {f.name} of {s.name}")
+            checked.append(
+                s if tuple(fields) == s.fields and all(isinstance(k, int) for k in s.active)
+                else Stratum(s.name, frozenset(int(k) for k in s.active), tuple(fields))
+            )
         self.state: ca.SX = state
         self.n: int = n
         self.constraints: tuple[ca.SX, ...] = tuple(cons)
