@@ -1,88 +1,119 @@
-"""``stratopt demo``: the default job, end to end on the defaults.
+"""``stratopt demo``: the whole pipeline on the defaults, end to end.
 
-Today: build the paper's hand from its generated URDF, find the x = +-y, z = 0
-contacts on the egg of eq. (1), enumerate every IK branch of every finger, choose
-the elbow-up grasp, check it two ways (Pinocchio FK vs the fitted map, eq. 29) and
-write ``hand.urdf`` and ``grasp.json`` into ``--out``.
+1. plan the default reorientation (30 deg about [1, 1, 1], fitted stratified,
+   Algorithm 2 of [HLP]_) for the paper's hand and the egg of eq. (1);
+2. check it (Pinocchio, the surface, coal: independent of the planner);
+3. optimise it (CasADi Opti + IPOPT, warm-started by the plan) and check again;
+4. draw the analogues of Figs. 8, 11 and 12;
+5. export a replay page that works offline.
+
+Writes ``plan.json``, ``opt.json``, ``fig*.png`` and ``demo.html`` into ``--out``.
 """
 
 from __future__ import annotations
 
 import argparse
-import json
 import time
 from pathlib import Path
-
-import numpy as np
 
 from stratopt.errors import InvalidInputError
 
 
 def add_parser(sub) -> None:
     """Register ``stratopt demo``."""
-    p = sub.add_parser("demo", help="run the default job (paper hand, egg, initial grasp) and write its files")
+    p = sub.add_parser("demo", help="run the whole pipeline on the defaults (plan, check, optimise, figures, replay page)")
     p.add_argument("--out", metavar="DIR", default="stratopt_demo", help="output directory (default: ./stratopt_demo)")
+    p.add_argument("--method", choices=("fitted-stratified", "semi-stratified"), default="fitted-stratified",
+                   help="planner (default fitted-stratified)")
+    p.add_argument("--no-optimize", action="store_true", help="skip the IPOPT step")
     p.set_defaults(func=run)
 
 
+def _step(k: int, n: int, text: str) -> float:
+    print(f"[{k}/{n}] {text} ...", flush=True)
+    return time.perf_counter()
+
+
 def run(args: argparse.Namespace) -> int:
-    """Run the demo and print a summary."""
-    from hand_models import Egg, paper_hand_urdf
-    from stratopt.grasp import diagonal_contacts, solve_grasp
-    from stratopt.io import write_text_atomic
-    from stratopt.kinematics.fitted_map import object2palm, palm2object
-    from stratopt.kinematics.hand import Hand
+    """Run the pipeline and print a summary."""
+    from stratopt.checks import check_plan
+    from stratopt.io import check_writable
+    from stratopt.manipulation import ReorientationTask, plan_reorientation
+    from stratopt.viz.figures import write_figures
+    from stratopt.viz.meshcat_scene import export_html
 
     out = Path(args.out)
     if out.exists() and not out.is_dir():
         raise InvalidInputError(f"--out {str(out)!r} exists and is not a directory")
-    t0 = time.perf_counter()
-    print("[1/4] generating the paper hand URDF and loading it in Pinocchio ...", flush=True)
-    urdf = paper_hand_urdf()
-    hand = Hand.from_urdf_string(urdf, [f"finger{i}_tip" for i in range(1, 5)], name="paper")
-    egg = Egg()
-    print("[2/4] contacts: the egg (eq. 1) on the lines x = +-y in z = 0 ...", flush=True)
-    contacts = diagonal_contacts(egg)
-    print("[3/4] inverse kinematics: every branch of every finger ...", flush=True)
-    grasp = solve_grasp(hand, egg, contacts, posture="elbow_up")
-    print("[4/4] checking the grasp two ways (Pinocchio FK vs eq. 29) ...", flush=True)
-    eye, zero = np.eye(3), np.zeros(3)
-    fitted_back = palm2object(egg, eye, zero, grasp.fingertips_palm)
-    roundtrip = float(np.abs(object2palm(egg, eye, zero, fitted_back) - grasp.fingertips_palm).max())
-    elapsed = time.perf_counter() - t0
-
-    print()
-    print(hand.describe())
-    print()
-    hdr = f"{'finger':>6} {'contact (palm) x y z':>28} {'u,v [deg]':>16} {'branches':>8} {'q [deg] (chosen)':>28} {'sigma_min':>9}"
-    print(hdr)
-    print("-" * len(hdr))
-    for f in hand.fingers:
-        k = f.index - 1
-        p = grasp.fingertips_palm[k]
-        uv = np.degrees(grasp.contacts[k, :2])
-        qd = np.degrees(grasp.q[f.idx_q])
-        print(f"{f.index:>6} {p[0]:>9.5f} {p[1]:>9.5f} {p[2]:>8.1e} {uv[0]:>7.2f},{uv[1]:>8.2f} "
-              f"{len(grasp.branches[k]):>8} {qd[0]:>9.2f}{qd[1]:>9.2f}{qd[2]:>10.2f} {grasp.sigma_min[k]:>9.4f}")
-    print()
-    print(f"contact error (FK vs contact)   : {grasp.contact_error:.2e}")
-    print(f"fitted-map round trip (eq. 29)  : {roundtrip:.2e}")
-    print(f"smallest joint-limit margin     : {np.degrees(grasp.joint_margin.min()):.2f} deg")
-    print(f"wall time                       : {elapsed:.2f} s")
-
     out.mkdir(parents=True, exist_ok=True)
-    write_text_atomic(out / "hand.urdf", urdf)
-    record = {
-        "hand": "paper",
-        "surface": egg.to_dict(),
-        "fingertip_frames": list(hand.fingertip_frames),
-        "q": grasp.q.tolist(),
-        "contacts_uvz": grasp.contacts.tolist(),
-        "fingertips_palm": grasp.fingertips_palm.tolist(),
-        "sigma_min": grasp.sigma_min.tolist(),
-        "ik_branches": [[b.tolist() for b in br] for br in grasp.branches],
-        "chosen_branch": list(grasp.chosen),
-    }
-    write_text_atomic(out / "grasp.json", json.dumps(record, indent=2) + "\n")
-    print(f"\nwrote {out / 'hand.urdf'} and {out / 'grasp.json'}")
-    return 0
+    check_writable(out / "plan.json")
+    n = 5 if not args.no_optimize else 4
+    t_all = time.perf_counter()
+    task = ReorientationTask()
+
+    t0 = _step(1, n, f"planning {task.angle_deg:g} deg about [1, 1, 1] with {args.method}")
+    plan = plan_reorientation(args.method, task, check=False,
+                              progress=lambda msg: print(f"      {msg}", flush=True))
+    t_plan = time.perf_counter() - t0
+
+    t0 = _step(2, n, "checking the plan (Pinocchio, surface, coal)")
+    report = check_plan(plan)
+    plan.meta["checks"] = report.to_dict()
+    plan.save(out / "plan.json")
+    t_check = time.perf_counter() - t0
+    print(report.table())
+
+    opt = opt_report = None
+    k = 3
+    if not args.no_optimize:
+        from stratopt.optimize import optimize_plan
+
+        t0 = _step(k, n, "optimising the joint trajectory (CasADi Opti + IPOPT, warm start)")
+        opt = optimize_plan(plan, start="warm", progress=True)
+        opt_report = check_plan(opt)
+        opt.meta["checks"] = opt_report.to_dict()
+        opt.save(out / "opt.json")
+        print(opt_report.table())
+        k += 1
+
+    _step(k, n, "figures (analogues of Figs. 8, 11, 12)")
+    figures = write_figures(plan, out)
+    k += 1
+    _step(k, n, "replay page")
+    page = export_html(opt if opt is not None else plan, out / "demo.html")
+
+    m = plan.meta
+    print()
+    print("summary")
+    print("-------")
+    rows = [
+        ("method", plan.method),
+        ("task", f"{task.angle_deg:g} deg about [1, 1, 1], subsegments of {task.max_segment_deg:g} deg"),
+        ("subsegments / relocations", f"{m['n_subsegments']} / {m['n_relocations']}"),
+        ("samples (dt = 0.01 s)", f"{plan.n_samples} ({plan.duration:.2f} s of motion)"),
+        ("final rotation error", f"{m['final_rotation_error_rad']:.1e} rad"),
+        ("final contact error (u, v)", f"{m['final_contact_error']:.1e} rad"),
+        ("checks of the plan", "all pass" if report.passed else "FAILED: " + ", ".join(report.failed)),
+        ("worst link clearance", f"{report.worst('link_clearance'):.4f}"),
+        ("worst sigma_min", f"{report.worst('sigma_min'):.4f}"),
+        ("worst force-closure quality", f"{report.worst('force_closure'):.4f} (mu = 0.5)"),
+        ("planning / checking time", f"{t_plan:.2f} s / {t_check:.2f} s"),
+    ]
+    if opt is not None:
+        s = opt.solver
+        rows += [
+            ("IPOPT (warm start)", f"{s['iterations']} iterations, {s['wall_time_s']:.2f} s, success {s['success']}"),
+            ("objective / max violation", f"{s['objective']:.4g} / {s['max_violation']:.1e}"),
+            ("checks of the optimised plan", "all pass" if opt_report.passed else "FAILED: " + ", ".join(opt_report.failed)),
+        ]
+    rows.append(("total wall time", f"{time.perf_counter() - t_all:.1f} s"))
+    w = max(len(r[0]) for r in rows)
+    for key, val in rows:
+        print(f"  {key:<{w}}  {val}")
+    print()
+    print("files:")
+    for p in [out / "plan.json"] + ([out / "opt.json"] if opt is not None else []) + list(figures) + [Path(page.path)]:
+        print(f"  {p}")
+    print(f"\nreview it: open {out / 'demo.html'} in a browser, or `stratopt view {out / 'plan.json'} --serve`")
+    ok = report.passed and (opt_report is None or opt_report.passed)
+    return 0 if ok else 1

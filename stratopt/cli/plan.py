@@ -4,7 +4,6 @@ from __future__ import annotations
 
 import argparse
 import math
-import sys
 
 from stratopt.errors import InvalidInputError
 
@@ -56,7 +55,7 @@ def run(args: argparse.Namespace) -> int:
                              lift=args.lift)
     plan = plan_reorientation(
         args.method, task, relocation=args.relocation, dt=args.dt, check=False, posture=args.posture,
-        progress=lambda msg: print(f"  ... {msg}", file=sys.stderr, flush=True),
+        progress=lambda msg: print(f"  ... {msg}", flush=True),
     )
     from stratopt.checks import check_plan
 

@@ -215,7 +215,10 @@ def plan_reorientation(
     contacts0 = policy.reference_contacts(surface, R0, p_o)
     grasp = solve_grasp(hand, surface, contacts0, R0, p_o, posture=posture, q_start=q_start)
     say("subsegments (Algorithm 3, steps 1-5)")
-    segs = generate_subsegments(task, surface, policy, contacts0)
+    try:
+        segs = generate_subsegments(task, surface, policy, contacts0)
+    except InfeasibleTaskError as err:
+        raise InfeasibleTaskError(f"{task.angle_deg:g} deg about {list(np.round(task.axis, 4))} is infeasible: {err}") from err
     if method == "fitted-stratified" and task.target_contacts is not None:
         last = segs[-1]
         tc = np.asarray(task.target_contacts, dtype=float)
@@ -234,7 +237,12 @@ def plan_reorientation(
                 phases += _semi_relocation(seg, i, surface, p_o, task.lift, relocation)
 
     say(f"joint trajectories ({len(phases)} phases, dt = {dt} s)")
-    samples = sample_phases(hand, surface, phases, grasp.q, R0, grasp.contacts, p_o, dt=dt)
+    try:
+        samples = sample_phases(hand, surface, phases, grasp.q, R0, grasp.contacts, p_o, dt=dt)
+    except InfeasibleTaskError as err:
+        raise InfeasibleTaskError(
+            f"{task.angle_deg:g} deg about {list(np.round(task.axis, 4))} is infeasible with {method}: {err}"
+        ) from err
     T = samples.times.size
     tips = np.array([hand.fingertip_positions(q) for q in samples.q])
     R_final = samples.R[-1]
