@@ -100,7 +100,8 @@ def numeric_rank(
 def _columns(fields: Sequence[ca.SX], n: int) -> ca.SX:
     cols = []
     for i, g in enumerate(fields):
-        g = ca.SX(g)
+        if not isinstance(g, ca.SX):
+            g = ca.SX(g)
         if g.shape == (1, n) and n != 1:
             g = g.T
         if g.shape != (n, 1):
@@ -269,7 +270,7 @@ def involutive_closure(
     x = _state(x)
     n = x.numel()
     x0 = _point(x0, n)
-    gens = [ca.SX(g) for g in fields]
+    gens = list(fields)
     m = len(gens)
     if m == 0:
         raise InvalidInputError("involutive closure needs at least one field")

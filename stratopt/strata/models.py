@@ -250,11 +250,11 @@ def palm_system(
     eye = np.eye(3)
     jinv = left_jacobian_inverse(theta) if chart == "so3" else ca.SX.eye(3)
 
+    zero3 = ca.SX.zeros(3, 1)
+    units = [ca.SX(eye[:, k]) for k in range(3)]
+
     def block(parts: dict[int, ca.SX]) -> ca.SX:
-        col = [ca.SX.zeros(3, 1) for _ in range(2 + n)]
-        for b, v in parts.items():
-            col[b] = ca.SX(v)
-        return ca.vertcat(*col)
+        return ca.vertcat(*[parts.get(b, zero3) for b in range(2 + n)])
 
     all_strata = []
     sets = _contact_sets(n, strata)
@@ -265,10 +265,10 @@ def palm_system(
         one_free = len(free) == 1
         if contacts:
             for k in range(3):
-                e = ca.SX(eye[:, k])
+                e = units[k]
                 fields.append(Field(f"v_o{k + 1}", block({0: e, **{2 + i: e for i in contacts}})))
             for k in range(3):
-                e = ca.SX(eye[:, k])
+                e = units[k]
                 rot = {}
                 for i in contacts:
                     arm = tips[i] if chart == "paper" else tips[i] - p_o
@@ -285,7 +285,7 @@ def palm_system(
                 fields.append(
                     Field(
                         f"dp_f{i + 1}{axis}",
-                        block({2 + i: ca.SX(eye[:, k])}),
+                        block({2 + i: units[k]}),
                         f"g{k + 1}" if one_free else None,
                     )
                 )
