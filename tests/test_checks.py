@@ -23,11 +23,10 @@ import math
 
 import numpy as np
 import pinocchio as pin
-import plan_factory
 import pytest
 from plan_factory import _rot, make_plan
 
-from hand_models import Egg, Sphere, paper_hand_urdf
+from hand_models import Egg, Sphere
 from stratopt.checks import (
     CHECK_NAMES,
     PAPER_QUADRANTS,

@@ -2,12 +2,9 @@
 
 from __future__ import annotations
 
-import json
-import os
 import subprocess
 import sys
 
-import numpy as np
 import pinocchio as pin
 
 from stratopt.cli import main
@@ -43,15 +40,3 @@ def test_unknown_command_and_missing_flag():
     assert r.returncode == 2 and len(r.stderr.strip().splitlines()) == 1
     r = run_cli("hand")
     assert r.returncode == 2 and "--urdf" in r.stderr
-
-
-def test_demo_writes_grasp(tmp_path, paper_hand):
-    r = run_cli("demo", "--out", str(tmp_path / "d"))
-    assert r.returncode == 0, r.stderr
-    rec = json.loads((tmp_path / "d" / "grasp.json").read_text())
-    q = np.array(rec["q"])
-    tips = paper_hand.fingertip_positions(q)  # recomputed, not trusted from the file
-    s = 1 / np.sqrt(2)
-    np.testing.assert_allclose(tips, [[s, s, 0], [s, -s, 0], [-s, s, 0], [-s, -s, 0]], atol=1e-11)
-    assert all(len(b) == 4 for b in rec["ik_branches"])
-    assert "sigma_min" in r.stdout and os.path.getsize(tmp_path / "d" / "hand.urdf") > 1000

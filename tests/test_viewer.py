@@ -234,8 +234,9 @@ def test_allegro_meshes_are_embedded():
 
 def test_allegro_package_dir_inside_the_package_is_completed():
     # URIs are package://example-robot-data/robots/...: '.../robots' alone would not resolve them
-    robots = allegro_package_dir()
-    assert robots.name == "robots"
+    assert allegro_package_dir().name == "share"  # what Pinocchio needs
+    robots = allegro_package_dir() / "example-robot-data" / "robots"
+    assert robots.is_dir()
     dirs = ms._package_dirs(allegro_plan(package_dirs=[str(robots)]))
     assert str(robots.parents[1]) in dirs
     ms.PlanScene(allegro_plan(package_dirs=[]))  # falls back on the installed example-robot-data

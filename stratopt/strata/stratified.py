@@ -35,7 +35,7 @@ seeded points near it in the full state space).
 from __future__ import annotations
 
 from collections.abc import Sequence
-from dataclasses import dataclass, field as dc_field
+from dataclasses import dataclass
 from typing import NamedTuple
 
 import casadi as ca
