@@ -66,7 +66,7 @@ def test_egg_smooth_surrogate_is_first_order_exact_near_the_equator():
 def test_egg_smooth_surrogate_is_c1_across_the_poles():
     """dG/dz is continuous at z = +-pi/2 (the clip of asin leaves no kink): one-sided slopes agree."""
     egg = Egg()
-    _, smooth, grad = _functions(egg)
+    _, _, grad = _functions(egg)
     for z0 in (math.pi / 2, -math.pi / 2):
         below = np.array(grad([0.2, 0.1, z0 - 1e-7 * np.sign(z0)])).ravel()[2]
         above = np.array(grad([0.2, 0.1, z0 + 1e-7 * np.sign(z0)])).ravel()[2]
