@@ -134,10 +134,16 @@ def test_constraints_hold_at_the_solution_recomputed_with_pinocchio(plan, warm):
             ci = next(c for c in plan.contact_intervals(i + 1) if c[0] <= k <= c[1])
             target = object2palm(egg, R, p, np.r_[plan.fitted[ci[0], i, :2], 0.0])
             assert np.linalg.norm(tips[i] - target) < SOLUTION_TOL
-        # free fingertips at least z_min above the surface (Newton projection)
+        # free fingertips at least z_min above the surface (Newton projection), the bound
+        # ramped from 0 over z_ramp seconds after lift-off and before landing
         for i in np.flatnonzero(~glued):
+            run = [c for c in plan.contact_intervals(i + 1)]
+            t_off = max(plan.times[c[1]] for c in run if c[1] < k)
+            t_on = min(plan.times[c[0]] for c in run if c[0] > k)
+            ramp = min(1.0, (plan.times[k] - t_off) / opts["z_ramp"], (t_on - plan.times[k]) / opts["z_ramp"])
             z = egg.project((tips[i] - p) @ R, guess=warm.fitted[k, i])[2]
-            assert z >= opts["z_min"] - SOLUTION_TOL
+            assert z >= opts["z_min"] * ramp - SOLUTION_TOL
+            assert z > 0
         assert hand.sigma_min(q).min() >= opts["sigma_margin"] - SOLUTION_TOL
         assert hand.joint_limit_margins(q).min() >= opts["joint_margin"] - SOLUTION_TOL
         assert np.min(tips[:, :2] * signs) >= opts["quadrant_margin"] - SOLUTION_TOL

@@ -107,6 +107,7 @@ def optimize_plan(
     start: str = "warm",
     knots: int = 8,
     z_min: float = 0.02,
+    z_ramp: float = 0.05,
     sigma_margin: float = 0.06,
     joint_margin: float = 0.01,
     quadrant_margin: float = 0.01,
@@ -135,6 +136,8 @@ def optimize_plan(
         Knot intervals per phase of the contact schedule (every phase and flow boundary is a knot too).
     z_min : float
         Free fingertip height above the surface at interior knots [length].
+    z_ramp : float
+        The z bound ramps from 0 to ``z_min`` over this time after lift-off and before landing [s].
     sigma_margin : float
         Lower bound on every finger's :math:`\sigma_{\min}(J_i)` at every knot [length/rad].
     joint_margin : float
@@ -190,7 +193,7 @@ def optimize_plan(
             raise InvalidInputError(f"unknown weights {sorted(unknown)}; allowed: {', '.join(w)}")
         w.update(weights)
     opts = TranscriptionOptions(
-        knots_per_phase=knots, z_min=z_min, sigma_margin=sigma_margin, joint_margin=joint_margin,
+        knots_per_phase=knots, z_min=z_min, z_ramp=z_ramp, sigma_margin=sigma_margin, joint_margin=joint_margin,
         quadrant_margin=quadrant_margin, link_clearance=link_clearance, w_vel=w["vel"], w_acc=w["acc"],
         w_pull=w["pull"], choose_contacts=choose_contacts, fix_goal_contacts=fix_goal_contacts,
         contact_box=contact_box, w_sigma=w["sigma"], w_clear=w["clear"], friction=friction, force_closure=force_closure,

@@ -25,16 +25,27 @@ Decision variables and constraints (knot k, object pose :math:`(p_k, R_k)` from 
   :math:`FK_i(q_k) = p_k + R_k\,c(u_i, v_i)`.
 * Free fingers: fitted coordinates :math:`w = (u, v, z)` at every interior knot of their
   free run, :math:`FK_i(q_k) = p_k + R_k\,(c(u, v) + z\,n(u, v))` (eq. 29),
-  :math:`z \ge z_{\min}`, :math:`|u| \le \pi/2 - u_{\text{pole}}`.  The contact ends of
-  the run are glued knots (z = 0).
+  :math:`z \ge z_{\min}` (ramped from 0 over ``z_ramp`` seconds after lift-off and before
+  landing), :math:`|u| \le \pi/2 - u_{\text{pole}}`.  The contact ends of the run are glued
+  knots (z = 0).
 * Joint limits with a margin; singularity margin :math:`\sigma_{\min}(J_i) \ge \varepsilon`
   at every knot for every finger, exactly, through the elementary symmetric functions of
   :math:`J_iJ_i^T - \varepsilon^2 I` (:mod:`stratopt.optimize.geometry`); quadrants (the
   paper's policy, linear in FK): :math:`s_x x \ge m`, :math:`s_y y \ge m` for every
-  fingertip; link-to-object clearance (Sampson distance of link points
-  :math:`\ge` ``link_clearance``).
+  fingertip.
+* Link-to-object clearance where the formulation allows: points along the links (the
+  URDF collision radius r_l through each) must have Sampson distance
+  :math:`\ge r_l +` ``link_clearance`` at the knots where a finger is free or holds a
+  chosen contact.  A glued 3-joint finger on a fixed contact has its links fixed by the
+  contact (3 equations, 3 joints), so nothing is imposed there; and a free finger is never
+  asked to be clearer than the same link point is at a fixed contact end of its run
+  (that bound is plan-determined, the same for warm and cold starts).
 * The start and goal object poses are the plan's (all poses are); the start contacts,
   and unless ``choose_contacts`` every contact, are the plan's.
+* ``choose_contacts``: each relocation target (u, v) is a decision variable within
+  ``contact_box`` of the plan's; every stance (set of simultaneous contacts) holding a
+  chosen contact must be force-closure, in the internal-force form (see
+  :class:`TranscriptionOptions`), with its contact forces as further variables.
 
 Objective
 ---------
@@ -46,10 +57,17 @@ With :math:`\Delta t_k = t_{k+1} - t_k`, :math:`V_k = (q_{k+1} - q_k)/\Delta t_k
       + w_p \sum_k \lVert q_k - q^{\text{plan}}_k\rVert^2 \bar{\Delta t}_k
 
 the rectangle rules of :math:`\int\lVert\dot q\rVert^2dt`, :math:`\int\lVert\ddot q\rVert^2dt`
-and of the distance to the plan (the "pull", off by default).  With ``choose_contacts``,
-:math:`-w_\sigma\sum_c s_c - w_d \sum_c d_c` is added, where :math:`s_c` (resp.
-:math:`d_c`) is a lower bound on :math:`\sigma_{\min}` (resp. link clearance) over the
-knots of chosen contact interval c (epigraph form of max-min).
+and of the distance to the plan (the "pull", off by default).  With ``choose_contacts``
+three terms are added, averaged over the knots (and link points) of the chosen contact
+intervals: :math:`w_\sigma\,\varepsilon^2\operatorname{tr}((J_iJ_i^T)^{-1})
+= w_\sigma\sum_j \varepsilon^2/\sigma_j^2` (large near a singularity, dominated by
+:math:`\sigma_{\min}`), :math:`w_d\,\ell/(d - d_{lb} + \ell)` with :math:`\ell = 0.02`
+(large when a link point nears its clearance bound), and :math:`10^{-4}` times the mean
+squared internal force (the forces form a cone; this picks the smallest and removes the
+flat directions).  A max-min epigraph (one slack per interval) was tried first: with
+:math:`\sigma_{\min}` nearly constant along an interval, ~10 nearly parallel active
+constraints per slack made IPOPT stall (dual infeasibility ~1e-5 for hundreds of
+iterations), the smooth terms converge.
 """
 
 from __future__ import annotations
@@ -221,6 +239,9 @@ class TranscriptionOptions:
         Knot intervals per phase of the contact schedule.
     z_min : float
         Clearance of a free fingertip above the surface at interior knots [length].
+    z_ramp : float
+        The bound on z rises linearly from 0 to ``z_min`` over this time after lift-off and
+        falls over it before landing [s] (0: the full ``z_min`` at every interior knot).
     sigma_margin : float
         :math:`\\varepsilon`: lower bound on :math:`\\sigma_{\\min}(J_i)` at every knot [length/rad].
     joint_margin : float
@@ -253,14 +274,15 @@ class TranscriptionOptions:
         chosen contact must be force-closure with Coulomb friction ``friction``, in the
         internal-force form of [MLS94]_ (Prop. 5.2): there are contact forces
         :math:`f_i` with :math:`\sum_i f_i = 0`, :math:`\sum_i c_i \times f_i = 0`,
-        normal components :math:`-f_i\cdot n_i \ge 1` and
-        :math:`\lVert f_{i,t}\rVert \le \mu' (-f_i\cdot n_i)`,
+        normal components :math:`f_{i,n} = -f_i\cdot n_i \ge 1` and
+        :math:`\mu'^2 - \lVert f_{i,t}\rVert^2 / f_{i,n}^2 \ge 0`,
         :math:`\mu' = ` ``friction_margin`` :math:`\cos(\pi/8)\,\mu` (inside the
         checks' 8-edge inscribed pyramid), plus three non-collinear contacts.
     """
 
     knots_per_phase: int = 8
-    z_min: float = 0.05
+    z_min: float = 0.02
+    z_ramp: float = 0.05
     sigma_margin: float = 0.06
     joint_margin: float = 0.01
     quadrant_margin: float = 0.01
@@ -278,15 +300,15 @@ class TranscriptionOptions:
     w_clear: float = 1.0
     force_closure: bool = True
     friction: float = 0.5
-    friction_margin: float = 0.8
+    friction_margin: float = 0.95
 
     def __post_init__(self) -> None:
-        for name in ("z_min", "sigma_margin", "joint_margin", "quadrant_margin", "tip_exclusion", "pole_margin",
+        for name in ("z_min", "z_ramp", "sigma_margin", "joint_margin", "quadrant_margin", "tip_exclusion", "pole_margin",
                      "w_vel", "w_acc", "w_pull", "contact_box", "w_sigma", "w_clear", "friction", "friction_margin"):
             v = getattr(self, name)
             if not isinstance(v, (int, float, np.floating)) or not math.isfinite(v):
                 raise InvalidInputError(f"{name} must be a finite number, got {v!r}")
-        for name in ("z_min", "sigma_margin", "joint_margin", "tip_exclusion", "pole_margin", "w_vel", "w_acc",
+        for name in ("z_min", "z_ramp", "sigma_margin", "joint_margin", "tip_exclusion", "pole_margin", "w_vel", "w_acc",
                      "w_pull", "contact_box", "w_sigma", "w_clear", "friction", "friction_margin"):
             if getattr(self, name) < 0:
                 raise InvalidInputError(f"{name} must be >= 0, got {getattr(self, name)}")
@@ -433,8 +455,14 @@ class Transcription:
                 idx = np.arange(k, e + 1)
                 self.free_vars[(i + 1, run)] = (slice(n_w, n_w + 3 * idx.size), idx)
                 n_w += 3 * idx.size
-                lbw += [-ulim, -np.inf, opt.z_min] * idx.size
-                ubw += [ulim, np.inf, np.inf] * idx.size
+                # z >= z_min, ramped over z_ramp [s] after lift-off and before landing: the bound
+                # does not grow with the knot density (an instant lift to z_min would)
+                ta, tb = self.t[k - 1], self.t[e + 1]
+                for kk in idx:
+                    ramp = 1.0 if opt.z_ramp <= 0 else min(1.0, (self.t[kk] - ta) / opt.z_ramp,
+                                                          (tb - self.t[kk]) / opt.z_ramp)
+                    lbw += [-ulim, -np.inf, opt.z_min * ramp]
+                    ubw += [ulim, np.inf, np.inf]
                 run += 1
                 k = e + 1
         self.contact_vars: dict = {}
@@ -639,7 +667,7 @@ class Transcription:
                     fnj = -ca.dot(fj, nj)
                     ftj = fj + fnj * nj
                     fn.append(fnj)
-                    ft2.append(mu**2 * fnj**2 - ca.dot(ftj, ftj))
+                    ft2.append(mu**2 - ca.dot(ftj, ftj) / fnj**2)  # dimensionless; fn >= 1 is imposed
                 funs[n] = ca.Function(f"fc{n}", [uv, f], [ca.vertcat(tot, mom), ca.vertcat(*fn), ca.vertcat(*ft2)])
             uvs = []
             for c in key:
@@ -665,17 +693,18 @@ class Transcription:
             self.groups["force_closure_cone"] = (conev, 0.0, np.inf)
 
     def internal_forces(self, contact_uv: np.ndarray) -> dict:
-        """Feasible internal forces of every constrained stance at the contacts ``contact_uv`` (n_intervals, 2).
+        """Internal forces of every constrained stance at the contacts ``contact_uv`` (n_intervals, 2), for the initial guess.
 
-        A linear program per stance on the inscribed 8-edge pyramid of the cone of half-angle
-        atan(mu'), normal components >= 1 (scipy's HiGHS); stances where it has no solution get
-        the forces of the nearest least-squares fit (the solver then has to move the contacts).
-        Returns ``{stance key: (3 n,) forces}`` in the object frame.
+        One linear program per stance (scipy's HiGHS): forces in the 8-edge pyramid that
+        circumscribes the smooth cone of half-angle atan(mu') (edges at mu' / cos(pi/8)),
+        normal components >= 1, and the smallest L1 residual of the 6 balance equations
+        (zero when such an internal force exists).  Returns ``{stance key: (3 n,) forces}``
+        in the object frame.
         """
         from scipy.optimize import linprog
 
         opt = self.options
-        mu = opt.friction_margin * math.cos(math.pi / 8) * opt.friction
+        mu_edge = opt.friction_margin * opt.friction
         out = {}
         for key in self.stance_forces:
             pts = np.array([self.surface.point(*contact_uv[c]) for c in key])
@@ -688,22 +717,24 @@ class Transcription:
                 t1 /= np.linalg.norm(t1)
                 t2 = np.cross(nj, t1)
                 for th in np.linspace(0, 2 * np.pi, 8, endpoint=False):
-                    e = -nj + mu * (math.cos(th) * t1 + math.sin(th) * t2)
+                    e = -nj + mu_edge * (math.cos(th) * t1 + math.sin(th) * t2)
                     cols.append(np.concatenate([e, np.cross(pj, e)]))
-            A = np.array(cols).T  # (6, 8 n)
+            A = np.array(cols).T  # (6, 8 n): wrench of each edge (unit normal component)
             n = len(key)
-            G = np.zeros((n, 8 * n))
+            m = 8 * n
+            # variables: lambda (m), s+ (6), s- (6); minimise the residual, then the force size
+            c = np.concatenate([1e-3 * np.ones(m), np.ones(12)])
+            A_eq = np.hstack([A, np.eye(6), -np.eye(6)])
+            G = np.zeros((n, m + 12))
             for j in range(n):
-                G[j, 8 * j:8 * j + 8] = -1.0
-            res = linprog(np.ones(8 * n), A_eq=A, b_eq=np.zeros(6), A_ub=G, b_ub=-np.ones(n),
-                          bounds=(0, None), method="highs")
-            lam = res.x if res.status == 0 else np.linalg.lstsq(np.vstack([A, -G]),
-                                                                  np.concatenate([np.zeros(6), np.ones(n)]),
-                                                                  rcond=None)[0].clip(0)
+                G[j, 8 * j:8 * j + 8] = -1.0  # sum of an edge's weights = its normal force >= 1
+            res = linprog(c, A_eq=A_eq, b_eq=np.zeros(6), A_ub=G, b_ub=-np.ones(n), bounds=(0, None),
+                          method="highs")
+            lam = res.x[:m] if res.status == 0 else np.ones(m) / 8
             f = np.zeros(3 * n)
             for j in range(n):
                 f[3 * j:3 * j + 3] = A[:3, 8 * j:8 * j + 8] @ lam[8 * j:8 * j + 8]
-            out[key] = f
+            out[key] = np.clip(f, -FORCE_BOUND, FORCE_BOUND)
         return out
 
     def _free_link_bounds(self, sel, delta) -> np.ndarray:
