@@ -1,4 +1,5 @@
-r"""Parametric object surfaces: the egg of eq. (1) of [HLP]_, a sphere and an ellipsoid.
+r"""Parametric object surfaces: the egg of eq. (1) of [HLP]_, a sphere, an ellipsoid, and
+the offset of any of them (the surface a fingertip sphere's centre moves on).
 
 Every surface is a map :math:`c(u, v)` from the parameter domain
 :math:`u \in (-\pi/2, \pi/2)` (latitude-like), :math:`v \in (-\pi, \pi]` (longitude,
@@ -37,6 +38,7 @@ __all__ = [
     "Egg",
     "Sphere",
     "Ellipsoid",
+    "OffsetSurface",
     "Mesh",
     "surface_from_dict",
     "POLE_TOLERANCE",
@@ -517,7 +519,80 @@ class Ellipsoid(Surface):
         return max(self.a, self.b, self.c)
 
 
-_KINDS = {"egg": Egg, "sphere": Sphere, "ellipsoid": Ellipsoid}
+class OffsetSurface(Surface):
+    r"""The surface at distance ``offset`` outside ``base``: :math:`c_\rho(u, v) = c(u, v) + \rho\, n(u, v)`.
+
+    The locus of the centre of a sphere of radius :math:`\rho` rolling on the outside
+    of ``base`` (a fingertip sphere touching the object, issue 8).  Same parameters
+    (u, v) as the base and the same outward normal (for a convex base and
+    :math:`\rho \ge 0`, :math:`\partial_u c_\rho \times \partial_v c_\rho` is a positive
+    multiple of :math:`c_u \times c_v`), so a point with fitted coordinates
+    (u, v, z) on the offset surface is :math:`c + (\rho + z)\,n` of the base: z is the
+    gap between the sphere and the base, z = 0 means touching at :math:`c(u, v)`.
+    The formula is the base's CasADi expression plus :math:`\rho` times its exact
+    symbolic normal, so every derivative stays exact.
+
+    Parameters
+    ----------
+    base : Surface
+        The physical surface (object frame).
+    offset : float
+        :math:`\rho \ge 0` [length].
+    """
+
+    kind = "offset"
+
+    def __init__(self, base: Surface, offset: float):
+        if isinstance(base, dict):
+            base = surface_from_dict(base)
+        if not isinstance(base, Surface):
+            raise InvalidInputError(f"the base of an offset surface must be a Surface, got {type(base).__name__}")
+        offset = float(offset)
+        if not (math.isfinite(offset) and offset >= 0):
+            raise InvalidInputError(f"surface offset must be finite and >= 0, got {offset}")
+        self.base = base
+        self.offset = offset
+        self.normal_sign = base.normal_sign
+        super().__init__()
+
+    def _point_expr(self, u, v):
+        c = self.base._point_expr(u, v)
+        cross = ca.cross(ca.jacobian(c, u), ca.jacobian(c, v))
+        return c + self.offset * self.base.normal_sign * cross / ca.norm_2(cross)
+
+    def implicit_value(self, p):
+        r"""Signed distance to the base minus :math:`\rho` (negative inside), shape (...).
+
+        Closed form for a sphere base (:math:`\lVert p\rVert - r - \rho`); otherwise
+        the fitted z of :meth:`Surface.project` on this surface (Newton along the
+        normal from a grid start, per point)."""
+        p = np.asarray(p, dtype=float)
+        if isinstance(self.base, Sphere):
+            return np.linalg.norm(p, axis=-1) - (self.base.radius + self.offset)
+        return self.project(p)[..., 2]
+
+    def implicit_expr(self, p, smooth: bool = False):
+        r"""CasADi form, for a sphere base only: :math:`\lVert p\rVert - (r + \rho)`;
+        ``smooth=True``: :math:`(\lVert p\rVert^2 - R^2)/(2R)`, :math:`R = r + \rho`."""
+        if not isinstance(self.base, Sphere):
+            raise NotImplementedError(f"no CasADi implicit function for an offset {self.base.kind}")
+        R = self.base.radius + self.offset
+        if smooth:
+            return (ca.dot(p, p) - R**2) / (2 * R)
+        return ca.norm_2(p) - R
+
+    def params(self):
+        return {"base": self.base.to_dict(), "offset": self.offset}
+
+    def __hash__(self) -> int:
+        return hash((self.kind, hash(self.base), self.offset))
+
+    @property
+    def bounding_radius(self) -> float:
+        return self.base.bounding_radius + self.offset
+
+
+_KINDS = {"egg": Egg, "sphere": Sphere, "ellipsoid": Ellipsoid, "offset": OffsetSurface}
 
 
 def surface_from_dict(d: dict[str, Any]) -> Surface:

@@ -31,6 +31,14 @@ force_closure        min over the stances that occur of the        >= 1e-6    1 
                      ball in the hull of the primitive wrenches
 ==================== ============================================= ========== ==============
 
+With fingertip spheres (``plan.tip_radius`` = rho > 0, e.g. the Allegro hand) the
+distances are those of the fingertip *sphere*: ``contact_on_surface`` is
+|sd - rho|, ``free_tip_outside`` sd - rho (sd: signed distance of the fingertip frame,
+the sphere's centre, to ``plan.surface``), and force closure uses the contact points
+centre - rho n.  rho = 0 is the paper's point contact.  Thresholds left unset come from
+``plan.task["check_options"]`` when the plan carries them, else from
+:data:`DEFAULT_CHECK_OPTIONS`.
+
 Lengths are in the model's unit (the paper's hand: link lengths).  Definitions,
 frames, approximation errors (mesh, linearised friction cones, sampling between
 plan samples) and measured timings are in ``docs/checks.md``.
@@ -46,6 +54,7 @@ Example
 
 from __future__ import annotations
 
+import json
 import math
 import os
 import sys
@@ -69,9 +78,11 @@ from stratopt.errors import (
 
 __all__ = [
     "CHECK_NAMES",
+    "DEFAULT_CHECK_OPTIONS",
     "DEFAULT_CONE_EDGES",
     "DEFAULT_MESH_RESOLUTION",
     "PAPER_QUADRANTS",
+    "PLAN_CHECK_OPTIONS",
     "CheckReport",
     "CheckResult",
     "QuadrantPolicy",
@@ -97,6 +108,22 @@ DEFAULT_MESH_RESOLUTION: tuple[int, int] = (64, 128)
 
 #: edges of the inscribed polyhedral friction cone.
 DEFAULT_CONE_EDGES: int = 8
+
+#: the thresholds of :func:`check_plan` when neither the caller nor the plan sets them.
+DEFAULT_CHECK_OPTIONS: dict[str, float] = {
+    "friction": 0.5,
+    "sigma_min_threshold": 0.05,
+    "joint_margin_threshold": 0.0,
+    "drift_tol": 1e-6,
+    "surface_tol": 1e-6,
+    "free_tip_threshold": 0.0,
+    "quadrant_threshold": 0.0,
+    "clearance_threshold": 0.0,
+    "force_closure_threshold": 1e-6,
+}
+
+#: the key of ``plan.task`` holding the plan's recommended thresholds (a dict, keys of DEFAULT_CHECK_OPTIONS).
+PLAN_CHECK_OPTIONS = "check_options"
 
 #: rotation matrices further than this from orthonormal are rejected (a malformed plan).
 _ROTATION_TOL = 1e-6
@@ -345,7 +372,7 @@ def _object_hull(surface_key: tuple, n_u: int, n_v: int) -> _ObjectHull:
     from hand_models.surfaces import surface_from_dict
 
     t0 = time.perf_counter()
-    surface = surface_from_dict({"kind": surface_key[0], "params": dict(surface_key[1])})
+    surface = surface_from_dict({"kind": surface_key[0], "params": json.loads(surface_key[1])})
     if n_v > 250:  # coal stores at most 255 neighbours per vertex; the poles have n_v
         raise InvalidInputError(f"mesh resolution n_v = {n_v} is too large for coal's convex hull; allowed n_v <= 250")
     mesh = surface.mesh(n_u, n_v)
@@ -695,6 +722,30 @@ def _num(x, what: str, *, min_value: float | None = None, positive: bool = False
     return v
 
 
+def _resolve_options(plan, given: dict) -> tuple[dict, list[str]]:
+    """Thresholds: the caller's value, else ``plan.task["check_options"]``, else the default."""
+    rec = plan.task.get(PLAN_CHECK_OPTIONS) if isinstance(plan.task, dict) else None
+    if rec is None:
+        rec = {}
+    if not isinstance(rec, dict):
+        raise PlanFormatError(f"plan field task.{PLAN_CHECK_OPTIONS} must be an object of thresholds, "
+                              f"got {type(rec).__name__}")
+    unknown = sorted(set(rec) - set(DEFAULT_CHECK_OPTIONS))
+    if unknown:
+        raise PlanFormatError(f"plan field task.{PLAN_CHECK_OPTIONS} has unknown keys {unknown}; "
+                              f"allowed: {', '.join(DEFAULT_CHECK_OPTIONS)}")
+    out, from_plan = {}, []
+    for k, v in given.items():
+        if v is not None:
+            out[k] = v
+        elif k in rec:
+            out[k] = rec[k]
+            from_plan.append(k)
+        else:
+            out[k] = DEFAULT_CHECK_OPTIONS[k]
+    return out, from_plan
+
+
 def _validate_plan(plan, hand) -> None:
     if plan.q.shape[1] != hand.nq:
         raise PlanFormatError(f"plan q has {plan.q.shape[1]} columns; the hand in hand_urdf has nq = {hand.nq}")
@@ -746,15 +797,15 @@ def _result(name, values, sense, threshold, unit, times, *, detail_fn=None, extr
 def check_plan(
     plan,
     *,
-    friction: float = 0.5,
-    sigma_min_threshold: float = 0.05,
-    joint_margin_threshold: float = 0.0,
-    drift_tol: float = 1e-6,
-    surface_tol: float = 1e-6,
-    free_tip_threshold: float = 0.0,
-    quadrant_threshold: float = 0.0,
-    clearance_threshold: float = 0.0,
-    force_closure_threshold: float = 1e-6,
+    friction: float | None = None,
+    sigma_min_threshold: float | None = None,
+    joint_margin_threshold: float | None = None,
+    drift_tol: float | None = None,
+    surface_tol: float | None = None,
+    free_tip_threshold: float | None = None,
+    quadrant_threshold: float | None = None,
+    clearance_threshold: float | None = None,
+    force_closure_threshold: float | None = None,
     quadrants: str | QuadrantPolicy | Callable | None = "auto",
     mesh_resolution: tuple[int, int] = DEFAULT_MESH_RESOLUTION,
     cone_edges: int = DEFAULT_CONE_EDGES,
@@ -763,24 +814,31 @@ def check_plan(
 ) -> CheckReport:
     r"""Run the checks on ``plan`` (see the module docstring and ``docs/checks.md``).
 
+    Every threshold left at ``None`` takes the plan's recommendation
+    (``plan.task["check_options"]``, see :data:`PLAN_CHECK_OPTIONS`) if it has one,
+    else the default of :data:`DEFAULT_CHECK_OPTIONS` (in brackets below); a value
+    given here always wins.  ``report.parameters["from_plan"]`` names the options
+    taken from the plan.
+
     Parameters
     ----------
     plan : Plan
     friction : float
-        Coulomb friction coefficient mu >= 0 of the fingertip contacts (force closure).
+        Coulomb friction coefficient mu >= 0 of the fingertip contacts (force closure) [0.5].
     sigma_min_threshold : float
-        Lowest acceptable smallest singular value of a finger's linear Jacobian [length/rad].
+        Lowest acceptable smallest singular value of a finger's linear Jacobian, length/rad [0.05:
+        the paper's hand, unit links; the Allegro hand is in metres].
     joint_margin_threshold : float
-        Lowest acceptable distance to a joint limit [rad].
+        Lowest acceptable distance to a joint limit, rad [0].
     drift_tol, surface_tol : float
         Largest acceptable contact drift in the object frame, and distance of a contact
-        from the surface [length].
+        from the surface, length [1e-6 each].
     free_tip_threshold, quadrant_threshold, clearance_threshold : float
         Lowest acceptable free-fingertip signed distance, quadrant margin and link
-        clearance [length].
+        clearance, length [0 each].
     force_closure_threshold : float
-        Lowest acceptable Ferrari-Canny quality (the 1e-6 default keeps "strictly inside"
-        away from qhull round-off, ~1e-13 on these hulls).
+        Lowest acceptable Ferrari-Canny quality [1e-6: keeps "strictly inside" away
+        from qhull round-off, ~1e-13 on these hulls].
     quadrants : {"auto", "paper", "none"}, None, policy or callable
         Workspace policy: ``"auto"`` applies the paper's quadrants to the paper's hand
         (``plan.hand_name == "paper"``) and skips the check otherwise; a policy object
@@ -809,6 +867,13 @@ def check_plan(
         On a bad parameter (non-finite or negative friction, unknown check name, ...).
     """
     t_all = time.perf_counter()
+    given = {"friction": friction, "sigma_min_threshold": sigma_min_threshold,
+             "joint_margin_threshold": joint_margin_threshold, "drift_tol": drift_tol, "surface_tol": surface_tol,
+             "free_tip_threshold": free_tip_threshold, "quadrant_threshold": quadrant_threshold,
+             "clearance_threshold": clearance_threshold, "force_closure_threshold": force_closure_threshold}
+    opts, from_plan = _resolve_options(plan, given)
+    (friction, sigma_min_threshold, joint_margin_threshold, drift_tol, surface_tol, free_tip_threshold,
+     quadrant_threshold, clearance_threshold, force_closure_threshold) = (opts[k] for k in given)
     friction = _num(friction, "friction coefficient", min_value=0.0)
     sigma_min_threshold = _num(sigma_min_threshold, "sigma_min threshold", min_value=0.0)
     joint_margin_threshold = _num(joint_margin_threshold, "joint margin threshold")
@@ -854,14 +919,18 @@ def check_plan(
     hull = None
     if need_geom or wanted & {"contact_on_surface", "free_tip_outside", "force_closure"}:
         t0 = time.perf_counter()
-        hull = _object_hull((surface.kind, tuple(sorted(surface.params().items()))), n_u, n_v)
+        hull = _object_hull((surface.kind, json.dumps(surface.params(), sort_keys=True)), n_u, n_v)
         timings["mesh"] = time.perf_counter() - t0
 
-    # signed distances of every fingertip (object frame), Newton from plan.fitted
-    uvz = None
+    # signed distances of every fingertip centre to the physical surface (object frame), Newton
+    # from plan.fitted (whose z is the gap above the surface offset by the tip radius rho)
+    rho = float(plan.tip_radius)
+    uvz = gap = None
     if wanted & {"contact_on_surface", "free_tip_outside", "force_closure"}:
         t0 = time.perf_counter()
-        uvz = _project(surface, kin.tips_obj.reshape(-1, 3), plan.fitted.reshape(-1, 3), hull.vertices).reshape(T, F, 3)
+        guess = plan.fitted.reshape(-1, 3) + np.array([0.0, 0.0, rho])
+        uvz = _project(surface, kin.tips_obj.reshape(-1, 3), guess, hull.vertices).reshape(T, F, 3)
+        gap = uvz[..., 2] - rho  # distance between the fingertip sphere and the object
         timings["projection"] = time.perf_counter() - t0
 
     results: dict[str, CheckResult] = {}
@@ -889,10 +958,10 @@ def check_plan(
 
     # ---- contact on surface
     if "contact_on_surface" in wanted:
-        vals = np.where(contact, np.abs(uvz[..., 2]), np.nan)
+        vals = np.where(contact, np.abs(gap), np.nan)
 
         def d_surf(k, i, w):
-            return (f"finger {i + 1} is in contact but {'inside' if uvz[k, i, 2] < 0 else 'above'} the surface by "
+            return (f"finger {i + 1} is in contact but {'inside' if gap[k, i] < 0 else 'above'} the surface by "
                     f"{w:.3g} at (u, v) = ({uvz[k, i, 0]:.4f}, {uvz[k, i, 1]:.4f})")
 
         results["contact_on_surface"] = _result("contact_on_surface", vals, "<=", surface_tol, "length", times,
@@ -900,7 +969,7 @@ def check_plan(
 
     # ---- free fingertips outside
     if "free_tip_outside" in wanted:
-        vals = np.where(~contact, uvz[..., 2], np.nan)
+        vals = np.where(~contact, gap, np.nan)
 
         def d_free(k, i, w):
             where = "inside" if w < 0 else "outside"
@@ -963,7 +1032,7 @@ def check_plan(
     if "force_closure" in wanted:
         t0 = time.perf_counter()
         results["force_closure"] = _force_closure(plan, surface, kin, uvz, contact, friction, cone_edges,
-                                                  force_closure_threshold)
+                                                  force_closure_threshold, rho)
         timings["force_closure"] = time.perf_counter() - t0
 
     units = {"contact_drift": ("length", "<=", drift_tol), "contact_on_surface": ("length", "<=", surface_tol),
@@ -987,7 +1056,7 @@ def check_plan(
         "free_tip_threshold": free_tip_threshold, "quadrant_threshold": quadrant_threshold,
         "clearance_threshold": clearance_threshold, "force_closure_threshold": force_closure_threshold,
         "quadrants": policy_name, "mesh_resolution": [n_u, n_v], "cone_edges": cone_edges,
-        "excluded_geometries": list(hg.excluded),
+        "excluded_geometries": list(hg.excluded), "tip_radius": rho, "from_plan": from_plan,
     }
     return CheckReport(tuple(ordered), params, timings, T)
 
@@ -1044,8 +1113,12 @@ def _link_clearance(kin: _Kinematics, hg: _HandGeometry, hull: _ObjectHull, time
 
 
 def _force_closure(plan, surface, kin: _Kinematics, uvz, contact, friction: float, cone_edges: int,
-                   threshold: float) -> CheckResult:
-    """Force closure of every stance (fingers in contact + their contact points) that occurs."""
+                   threshold: float, rho: float = 0.0) -> CheckResult:
+    """Force closure of every stance (fingers in contact + their contact points) that occurs.
+
+    With a fingertip radius ``rho`` > 0 the contact point is the foot of the normal,
+    the fingertip centre minus ``rho`` along the outward normal of the physical surface.
+    """
     T, F = contact.shape
     # a stance is fixed by which fingers touch and since when (the contact interval's start):
     # contacts are fixed in the object frame (contact_drift checks it), and force closure is
@@ -1073,6 +1146,8 @@ def _force_closure(plan, surface, kin: _Kinematics, uvz, contact, friction: floa
                     normals = surface.normal(uv[:, 0], uv[:, 1])
                 except SurfaceSingularityError:
                     normals = pts / np.linalg.norm(pts, axis=1, keepdims=True)  # at a pole: the axis direction
+                if rho > 0:
+                    pts = pts - rho * normals
                 W = grasp_wrenches(pts, normals, friction, n_edges=cone_edges, torque_scale=L)
                 cache[key] = force_closure_quality(W)
             else:

@@ -19,6 +19,9 @@ object_rotation     (T, 3, 3) float                 palm-from-object rotation R_
 surface             {"kind", "params"}              the object surface (:func:`surface_from_dict`)
 in_contact          (T, F) bool                     finger i touches the object
 fitted              (T, F, 3) float                 fitted coordinates (u, v, z) of every fingertip
+                                                    (of its centre on the surface offset by
+                                                    ``tip_radius``: (u, v) of the contact point,
+                                                    z the gap; z = 0 in contact)
 fingertips_palm     (T, F, 3) float                 fingertip positions in the palm frame
 active_input        (T,) str                        the active fictitious input ("w_o1", "z_2",
                                                     "u_2", "v_2", "relocate_2", "" when none)
@@ -33,7 +36,15 @@ package_dirs        list of str                     where ``package://`` meshes 
 task                dict                            what was asked (axis, angle_deg, ...), free form
 solver              dict or null                    optimiser record (issue 6), else null
 meta                dict                            free-form extra information (timings, versions)
+tip_radius          float >= 0 (optional, 0.0)      fingertip sphere radius rho [length]: a fingertip
+                                                    frame in contact is rho from the surface along
+                                                    its normal (0: point contacts, the paper's hand)
 ==================  ==============================  ==================================================
+
+Optional keys may be missing (older files load with their defaults).  ``task`` may
+hold ``"check_options"``, the check thresholds the plan is meant to be judged by (e.g.
+the Allegro hand's sigma_min threshold in metres); :func:`stratopt.checks.check_plan`
+uses them for every option its caller leaves unset.
 
 Floats are written with Python's shortest round-trip repr, so ``save`` then ``load``
 is lossless.
@@ -94,6 +105,7 @@ class Plan:
     task: dict = field(default_factory=dict)
     solver: dict | None = None
     meta: dict = field(default_factory=dict)
+    tip_radius: float = 0.0
 
     def __post_init__(self) -> None:
         for name, (dtype, ndim) in _ARRAY_FIELDS.items():
@@ -158,6 +170,15 @@ class Plan:
             raise PlanFormatError("plan field 'hand_urdf' must hold the URDF text")
         if not isinstance(self.segments, list):
             raise PlanFormatError("plan field 'segments' must be a list")
+        try:
+            rho = float(self.tip_radius)
+        except (TypeError, ValueError):
+            rho = float("nan")
+        if isinstance(self.tip_radius, bool) or not (np.isfinite(rho) and rho >= 0):
+            raise PlanFormatError(f"plan field 'tip_radius' must be a finite number >= 0, got {self.tip_radius!r}")
+        self.tip_radius = rho
+        if not isinstance(self.task, dict):
+            raise PlanFormatError("plan field 'task' must be an object")
 
     # ------------------------------------------------------------------ JSON
     def to_dict(self) -> dict[str, Any]:

@@ -56,15 +56,19 @@ def add_parser(sub) -> None:
     )
     p.add_argument("plan", metavar="PLAN", help="plan JSON file (schema stratopt.plan/1)")
     p.add_argument("--friction", metavar="MU", type=_number("--friction (Coulomb coefficient)", min_value=0.0),
-                   default=0.5, help="friction coefficient of the fingertip contacts (default 0.5)")
-    p.add_argument("--sigma-min", metavar="X", type=_number("--sigma-min", min_value=0.0), default=0.05,
-                   help="lowest acceptable sigma_min of a finger Jacobian [length/rad] (default 0.05)")
-    p.add_argument("--joint-margin", metavar="RAD", type=_number("--joint-margin"), default=0.0,
-                   help="lowest acceptable distance to a joint limit [rad] (default 0)")
-    p.add_argument("--clearance", metavar="X", type=_number("--clearance"), default=0.0,
-                   help="lowest acceptable link-to-object clearance [length] (default 0: no penetration)")
-    p.add_argument("--drift-tol", metavar="X", type=_number("--drift-tol", positive=True), default=1e-6,
-                   help="largest acceptable contact drift and distance from the surface [length] (default 1e-6)")
+                   default=None, help="friction coefficient of the fingertip contacts (default: the plan's "
+                   "task.check_options, else 0.5)")
+    p.add_argument("--sigma-min", metavar="X", type=_number("--sigma-min", min_value=0.0), default=None,
+                   help="lowest acceptable sigma_min of a finger Jacobian [length/rad] (default: the plan's "
+                   "task.check_options, else 0.05)")
+    p.add_argument("--joint-margin", metavar="RAD", type=_number("--joint-margin"), default=None,
+                   help="lowest acceptable distance to a joint limit [rad] (default: the plan's, else 0)")
+    p.add_argument("--clearance", metavar="X", type=_number("--clearance"), default=None,
+                   help="lowest acceptable link-to-object clearance [length] (default: the plan's, else 0: "
+                   "no penetration)")
+    p.add_argument("--drift-tol", metavar="X", type=_number("--drift-tol", positive=True), default=None,
+                   help="largest acceptable contact drift and distance from the surface [length] (default: the "
+                   "plan's, else 1e-6)")
     p.add_argument("--quadrants", choices=_QUADRANTS, default="auto",
                    help="workspace policy: the paper's quadrants ('auto': for the paper's hand only)")
     p.add_argument("--only", metavar="NAMES", type=_check_names, default=None,
@@ -128,6 +132,11 @@ def run(args: argparse.Namespace) -> int:
     else:
         for n in notes:
             print(n)
-        print(f"{args.plan}: {plan.method}, {plan.n_samples} samples, {plan.duration:.3f} s, hand {plan.hand_name!r}")
+        print(f"{args.plan}: {plan.method}, {plan.n_samples} samples, {plan.duration:.3f} s, hand {plan.hand_name!r}"
+              + (f", fingertip radius {plan.tip_radius:g}" if plan.tip_radius else ""))
+        used = report.parameters.get("from_plan") or []
+        if used:
+            print("thresholds from the plan (task.check_options): "
+                  + ", ".join(f"{k} = {report.parameters[k]:g}" for k in used))
         print(report.table())
     return 0 if report.passed else 1

@@ -194,6 +194,62 @@ class Hand:
         """Fingertip frame names in finger order."""
         return tuple(f.tip_frame for f in self.fingers)
 
+    @property
+    def tip_radii(self) -> np.ndarray:
+        r"""Radius :math:`\rho_i` [length] of each fingertip, shape (F,).
+
+        Read from the URDF's **collision** geometry: a sphere attached to the
+        fingertip frame's link and centred on the fingertip frame (the Allegro hand:
+        0.012 m on every ``link_*_tip``).  A finger without one has :math:`\rho_i = 0`
+        (point contact, as in the paper: the paper's generated hand has its tip
+        sphere as visual geometry only).  A hand built without URDF text has 0.
+        In contact the fingertip frame (the sphere's centre) is :math:`\rho_i` from
+        the object along its normal.
+        """
+        if not hasattr(self, "_tip_radii"):
+            self._tip_radii = self._read_tip_radii()
+        return self._tip_radii.copy()
+
+    @property
+    def tip_radius(self) -> float:
+        """The common fingertip radius [length] of :attr:`tip_radii`.
+
+        Raises
+        ------
+        UnsupportedModelError
+            If the fingers have different radii (the planners take one radius).
+        """
+        r = self.tip_radii
+        if np.ptp(r) > 1e-12:
+            raise UnsupportedModelError(
+                f"the fingertips of hand {self.name!r} have different radii {np.round(r, 6).tolist()}; "
+                "the planners need one fingertip radius (pass tip_radius= explicitly)"
+            )
+        return float(r[0])
+
+    def _read_tip_radii(self) -> np.ndarray:
+        out = np.zeros(self.n_fingers)
+        if not self.urdf:
+            return out
+        import coal
+
+        try:
+            gm = pin.buildGeomFromUrdfString(self.model, self.urdf, pin.GeometryType.COLLISION,
+                                             package_dirs=list(self.package_dirs))
+        except Exception as err:  # Pinocchio: RuntimeError/ValueError on missing meshes
+            raise InvalidInputError(f"cannot read the collision geometry of hand {self.name!r} to find its "
+                                    f"fingertip radii: {str(err).splitlines()[0] if str(err) else err}") from err
+        for k, f in enumerate(self.fingers):
+            frame = self.model.frames[f.frame_id]
+            for g in gm.geometryObjects:
+                if g.parentJoint != frame.parentJoint or not isinstance(g.geometry, coal.Sphere):
+                    continue
+                # centred on the tip frame: both placements are relative to the parent joint
+                offset = (frame.placement.inverse() * g.placement).translation
+                if np.linalg.norm(offset) < 1e-9:
+                    out[k] = max(out[k], float(g.geometry.radius))
+        return out
+
     def finger(self, i: int) -> Finger:
         """Finger ``i`` (1-based)."""
         if not isinstance(i, (int, np.integer)) or not 1 <= i <= self.n_fingers:

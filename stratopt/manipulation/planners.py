@@ -39,7 +39,7 @@ from functools import lru_cache
 
 import numpy as np
 
-from hand_models.surfaces import Egg, Surface
+from hand_models.surfaces import Egg, OffsetSurface, Surface
 from stratopt.errors import InfeasibleTaskError, InvalidInputError, PlanningError
 from stratopt.grasp import solve_grasp
 from stratopt.kinematics.fitted_map import object2palm
@@ -59,6 +59,9 @@ from stratopt.plan import Plan
 __all__ = ["METHODS", "RELOCATIONS", "plan_reorientation", "subsegment_flows"]
 
 METHODS = ("fitted-stratified", "semi-stratified")
+
+#: [rad] a finger whose reference contact (u, v) differs from its current one by at most this is not relocated.
+RELOCATION_TOL = 1e-12
 RELOCATIONS = ("straight", "constant-distance")
 
 
@@ -92,6 +95,10 @@ def subsegment_flows(seg: Subsegment, n_fingers: int, p_object, *, lift: float, 
     uvz_I = np.array(seg.contacts_start, dtype=float)
     uvz_F = np.array(seg.contacts_end if move_fingers else seg.contacts_start, dtype=float)
     uvz_F[:, 1] = uvz_I[:, 1] + np.array([_wrap(b - a) for a, b in zip(uvz_I[:, 1], uvz_F[:, 1])])
+    # a finger whose new contact is its current one up to round-off does not relocate (its
+    # flows, and so its lift, have zero length): e.g. a contact on the rotation axis
+    same = np.all(np.abs(uvz_F[:, :2] - uvz_I[:, :2]) <= RELOCATION_TOL, axis=1)
+    uvz_F[same, :2] = uvz_I[same, :2]
     uvz_I[:, 2] = 0.0
     uvz_F[:, 2] = 0.0
     x_I = _fitted_state(p_object, np.zeros(3), uvz_I)
@@ -167,6 +174,9 @@ def plan_reorientation(
     check: bool = True,
     check_options: dict | None = None,
     progress=None,
+    tip_radius: float | None = None,
+    null_gain: float = 1.0,
+    null_target=None,
 ) -> Plan:
     """Plan a reorientation with ``method`` ("fitted-stratified" or "semi-stratified").
 
@@ -180,7 +190,25 @@ def plan_reorientation(
     q_start : (nq,), optional; where the IK of redundant fingers starts (their grasp posture).
     dt : sample period [s].
     check : run :func:`stratopt.checks.check_plan` and raise if any check fails.
+    check_options : dict, optional
+        Thresholds for the checks (keys of :data:`stratopt.checks.DEFAULT_CHECK_OPTIONS`);
+        the thresholds among them are stored in ``plan.task["check_options"]`` so that
+        ``stratopt check`` judges the plan by them too.
     progress : callable(str) or None, told what is being done.
+    tip_radius : float, optional
+        Fingertip sphere radius rho [length]; default ``hand.tip_radius`` (from the URDF's
+        collision spheres on the fingertip frames: 0 for the paper's hand, 0.012 m for
+        the Allegro hand).  With rho > 0 the fingertip frames (the sphere centres) are
+        planned on :class:`~hand_models.surfaces.OffsetSurface` (surface, rho), so a
+        fitted z = 0 means the fingertip sphere touches the object; the Plan keeps the
+        physical surface and ``tip_radius``.
+    null_gain : float
+        Gain k [1/s] of the null-space pull of redundant fingers (more than 3 joints)
+        toward ``null_target`` (:func:`~stratopt.manipulation.trajectory.sample_phases`);
+        0 gives minimum-norm rates.  No effect on 3-joint fingers (the paper's hand).
+    null_target : (nq,) or "start", optional
+        Posture the null-space term pulls toward: joint mid-range (default), the
+        initial grasp (``"start"``) or a given configuration [rad].
 
     Returns
     -------
@@ -209,6 +237,14 @@ def plan_reorientation(
     policy = policy or PaperQuadrantPolicy()
     p_o = np.asarray(task.p_object, dtype=float)
     F = hand.n_fingers
+    rho = hand.tip_radius if tip_radius is None else float(tip_radius)
+    if not (math.isfinite(rho) and rho >= 0):
+        raise InvalidInputError(f"tip_radius must be a finite number >= 0, got {tip_radius}")
+    if not (math.isfinite(null_gain) and null_gain >= 0):
+        raise InvalidInputError(f"null_gain must be a finite number >= 0, got {null_gain}")
+    physical = surface
+    # the fingertip centres move on the surface offset by the tip radius (rho = 0: the surface itself)
+    surface = OffsetSurface(physical, rho) if rho > 0 else physical
 
     say("initial grasp")
     R0 = task.rotation(0.0)
@@ -234,11 +270,24 @@ def plan_reorientation(
         phases += _phases_from_flows(flows, seg.index)
         if method == "semi-stratified":
             for i in range(1, F + 1):
+                d_uv = np.asarray(seg.contacts_end[i - 1][:2]) - np.asarray(seg.contacts_start[i - 1][:2])
+                d_uv[1] = _wrap(d_uv[1])
+                if np.all(np.abs(d_uv) <= RELOCATION_TOL):
+                    continue  # already at its reference contact (e.g. on the rotation axis)
                 phases += _semi_relocation(seg, i, surface, p_o, task.lift, relocation)
 
     say(f"joint trajectories ({len(phases)} phases, dt = {dt} s)")
+    if isinstance(null_target, str):
+        if null_target != "start":
+            raise InvalidInputError(f"null_target must be 'start', a configuration (nq,) or None, got {null_target!r}")
+        null_q = grasp.q
+    else:
+        null_q = None if null_target is None else np.asarray(null_target, dtype=float)
+        if null_q is not None and (null_q.shape != (hand.nq,) or not np.all(np.isfinite(null_q))):
+            raise InvalidInputError(f"null_target must be a finite configuration of shape ({hand.nq},), got {null_q.shape}")
     try:
-        samples = sample_phases(hand, surface, phases, grasp.q, R0, grasp.contacts, p_o, dt=dt)
+        samples = sample_phases(hand, surface, phases, grasp.q, R0, grasp.contacts, p_o, dt=dt, null_gain=null_gain,
+                                null_target=null_q)
     except InfeasibleTaskError as err:
         raise InfeasibleTaskError(
             f"{task.angle_deg:g} deg about {list(np.round(task.axis, 4))} is infeasible with {method}: {err}"
@@ -258,7 +307,7 @@ def plan_reorientation(
         q=samples.q,
         object_position=np.tile(p_o, (T, 1)),
         object_rotation=samples.R,
-        surface=surface.to_dict(),
+        surface=physical.to_dict(),
         in_contact=samples.in_contact,
         fitted=samples.fitted,
         fingertips_palm=tips,
@@ -270,7 +319,12 @@ def plan_reorientation(
         hand_name=hand.name,
         package_dirs=list(hand.package_dirs),
         task={**task.to_dict(), "method": method, "relocation": relocation if method == "semi-stratified" else None,
-              "posture": posture, "policy": policy.name, "dt": dt},
+              "posture": posture, "policy": policy.name, "dt": dt,
+              **({"check_options": _threshold_options(check_options)} if _threshold_options(check_options) else {}),
+              **({"redundancy": {"rule": "null-space pull toward q_ref", "null_gain": float(null_gain),
+                                 "null_target": "mid-range" if null_target is None else
+                                 null_target if isinstance(null_target, str) else null_q.tolist()}}
+                 if any(f.n_joints > 3 for f in hand.fingers) else {})},
         meta={
             "planning_time_s": time.perf_counter() - t_start,
             "subsegments": [[math.degrees(s.phi_start), math.degrees(s.phi_end)] for s in segs],
@@ -279,6 +333,7 @@ def plan_reorientation(
             "final_rotation_error_rad": rot_err,
             "final_contact_error": contact_err,
         },
+        tip_radius=rho,
     )
     if check:
         say("checks")
@@ -298,6 +353,13 @@ def plan_reorientation(
         plan.meta["checks"] = report.to_dict()
     plan.meta["planning_time_s"] = time.perf_counter() - t_start
     return plan
+
+
+def _threshold_options(check_options: dict | None) -> dict:
+    """The thresholds among ``check_options`` (what a Plan records in ``task["check_options"]``)."""
+    from stratopt.checks import DEFAULT_CHECK_OPTIONS
+
+    return {k: float(v) for k, v in (check_options or {}).items() if k in DEFAULT_CHECK_OPTIONS}
 
 
 def _angle_at(plan: Plan, t: float | None) -> float:

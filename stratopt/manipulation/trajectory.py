@@ -131,21 +131,30 @@ class Samples:
 
 def sample_phases(hand: Hand, surface: Surface, phases: list[Phase], q0: np.ndarray, R0: np.ndarray,
                   uvz0: np.ndarray, p_object=None, *, dt: float = 0.01, speed: float = 1.0,
-                  max_joint_step: float = 0.25, t0: float = 0.0, null_gain: float = 1.0) -> Samples:
+                  max_joint_step: float = 0.25, t0: float = 0.0, null_gain: float = 1.0,
+                  null_target=None) -> Samples:
     r"""Sample ``phases`` at ``dt`` [s] and solve the joint angles (see the module docstring).
 
     Each phase lasts ``max(length / speed, dt)`` seconds (the fictitious inputs have
     unit magnitude, Algorithm 1 step 4), rounded up to a whole number of samples.
 
     Redundant fingers (more than 3 joints) resolve the extra freedom by a null-space
-    term in the predictor, :math:`\dot q \mathrel{+}= N_i\, k\,(q_{mid} - q)` with gain
-    ``null_gain`` [1/s] toward joint mid-range (the corrector's minimum-norm Newton
-    steps do not undo it); a finger that does not move in a phase keeps its joints.
+    term in the predictor: finger i's rates are
+
+    .. math:: \dot q_i = J_i^{+} v_i + N_i\, k\,(q_{ref} - q_i), \qquad N_i = I - J_i^{+} J_i,
+
+    with gain k = ``null_gain`` [1/s] toward ``null_target`` :math:`q_{ref}` (default:
+    joint mid-range, :meth:`Hand.neutral`).  The corrector is minimum-norm Gauss-Newton
+    (``solve_finger_ik(..., null_gain=0)``): its steps lie in the row space of
+    :math:`J_i`, so they do not undo the null-space term.  A finger that does not move
+    in a phase keeps its joints.  k = 0 gives the minimum-norm rates.
 
     Parameters
     ----------
     q0 : (nq,) joint angles at the start (fingertips on ``uvz0``).
     R0 : (3, 3) object rotation at the start; uvz0 : (F, 3) fitted coordinates at the start.
+    null_gain : float, k >= 0 [1/s].
+    null_target : (nq,), optional; :math:`q_{ref}` [rad] (default mid-range).
 
     Raises
     ------
@@ -157,7 +166,7 @@ def sample_phases(hand: Hand, surface: Surface, phases: list[Phase], q0: np.ndar
     F = hand.n_fingers
     p_o = np.zeros(3) if p_object is None else np.asarray(p_object, dtype=float)
     q = np.array(q0, dtype=float)
-    q_mid = hand.neutral()
+    q_mid = hand.neutral() if null_target is None else np.asarray(null_target, dtype=float).reshape(hand.nq)
     R = np.array(R0, dtype=float)
     uvz = np.array(uvz0, dtype=float)
     times, qs, Rs, fits, contacts, active, strata, segments = [t0], [q.copy()], [R.copy()], [uvz.copy()], [], [""], [], []
