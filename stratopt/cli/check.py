@@ -10,29 +10,13 @@ from __future__ import annotations
 
 import argparse
 import json
-import math
 import sys
 from pathlib import Path
 
+from stratopt.cli._args import number as _number
 from stratopt.errors import InvalidInputError, PlanFormatError
 
 _QUADRANTS = ("auto", "paper", "none")
-
-
-def _number(what: str, *, min_value: float | None = None, positive: bool = False):
-    """An argparse type: a finite float, optionally bounded; the error says what is allowed."""
-    allowed = "a finite number" + (" > 0" if positive else f" >= {min_value:g}" if min_value is not None else "")
-
-    def parse(text: str) -> float:
-        try:
-            x = float(text)
-        except ValueError:
-            raise argparse.ArgumentTypeError(f"{what} must be {allowed}, got {text!r}") from None
-        if not math.isfinite(x) or (positive and not x > 0) or (min_value is not None and x < min_value):
-            raise argparse.ArgumentTypeError(f"{what} must be {allowed}, got {text!r}")
-        return x
-
-    return parse
 
 
 def _check_names(text: str) -> list[str]:

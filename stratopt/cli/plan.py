@@ -3,19 +3,9 @@
 from __future__ import annotations
 
 import argparse
-import math
 
+from stratopt.cli._args import number
 from stratopt.errors import InvalidInputError
-
-
-def _finite(text: str) -> float:
-    try:
-        x = float(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"{text!r} is not a number") from None
-    if not math.isfinite(x):
-        raise argparse.ArgumentTypeError(f"{text!r} is not a finite number")
-    return x
 
 
 def add_parser(sub) -> None:
@@ -25,18 +15,18 @@ def add_parser(sub) -> None:
     p = sub.add_parser("plan", help="plan a reorientation of the egg and write plan.json")
     p.add_argument("--method", choices=METHODS, default="fitted-stratified",
                    help="fitted-stratified (Algorithm 2) or semi-stratified (Algorithm 3)")
-    p.add_argument("--axis", nargs=3, type=_finite, metavar=("X", "Y", "Z"), default=[1.0, 1.0, 1.0],
+    p.add_argument("--axis", nargs=3, type=number("--axis"), metavar=("X", "Y", "Z"), default=[1.0, 1.0, 1.0],
                    help="palm-frame rotation axis (default 1 1 1)")
-    p.add_argument("--angle", type=_finite, metavar="DEG", default=30.0, help="rotation angle [deg] (default 30)")
-    p.add_argument("--max-segment", type=_finite, metavar="DEG", default=2.0,
+    p.add_argument("--angle", type=number("--angle"), metavar="DEG", default=30.0, help="rotation angle [deg] (default 30)")
+    p.add_argument("--max-segment", type=number("--max-segment", positive=True), metavar="DEG", default=2.0,
                    help="largest subsegment [deg] (default 2)")
     p.add_argument("--relocation", choices=RELOCATIONS, default="straight",
                    help="semi-stratified relocation path (default straight)")
-    p.add_argument("--lift", type=_finite, default=0.05, help="relocation lift height [link lengths] (default 0.05)")
+    p.add_argument("--lift", type=number("--lift", positive=True), default=0.05, help="relocation lift height [link lengths] (default 0.05)")
     p.add_argument("--posture", choices=("elbow_down", "elbow_up"), default="elbow_down",
                    help="initial finger posture (default elbow_down: the elbow-up distal link grazes the egg)")
-    p.add_argument("--dt", type=_finite, default=0.01, help="sample period [s] (default 0.01)")
-    p.add_argument("--friction", type=_finite, default=0.5, help="friction coefficient for force closure (default 0.5)")
+    p.add_argument("--dt", type=number("--dt", positive=True), default=0.01, help="sample period [s] (default 0.01)")
+    p.add_argument("--friction", type=number("--friction", min_value=0.0), default=0.5, help="friction coefficient for force closure (default 0.5)")
     p.add_argument("--no-check", action="store_true", help="write the plan even if a check fails")
     p.add_argument("--figures", metavar="DIR", help="also write the Fig. 8/11/12 analogues as PNG into DIR")
     p.add_argument("--out", metavar="FILE", required=True, help="output plan (JSON)")
