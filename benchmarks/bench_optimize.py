@@ -1,6 +1,7 @@
 """Warm vs cold start of the trajectory optimisation (issue 6), and chosen-contact relocations.
 
     python benchmarks/bench_optimize.py                 # the default task, warm and cold, both methods
+    python benchmarks/bench_optimize.py --contacts      # ... and the chosen-contact problem warm and cold
     python benchmarks/bench_optimize.py --scan          # largest angle about [1,1,1] passing every check:
                                                         # the fixed-contact planner vs optimiser-chosen contacts
 
@@ -53,11 +54,11 @@ def machine() -> str:
 
 
 def row(label, start, rec, checks) -> str:
-    return (f"{label:<24} {start:<6} {rec['iterations']:>5} {rec['success']!s:>7} {rec['wall_time_s']:>9.2f} "
+    return (f"{label:<28} {start:<6} {rec['iterations']:>5} {rec['success']!s:>7} {rec['wall_time_s']:>9.2f} "
             f"{rec['objective']:>14.6f} {rec['max_violation']:>10.1e}  {checks}")
 
 
-HEADER = (f"{'plan':<24} {'start':<6} {'iters':>5} {'success':>7} {'wall [s]':>9} {'objective':>14} "
+HEADER = (f"{'plan':<28} {'start':<6} {'iters':>5} {'success':>7} {'wall [s]':>9} {'objective':>14} "
           f"{'max viol':>10}  checks")
 
 
@@ -105,8 +106,12 @@ def bench_default(args) -> None:
             recs[start] = rec
             print(row(method, start, rec, checks))
         w, c = recs["warm"], recs["cold"]
-        print(f"{'ratio cold / warm':<31} {c['iterations'] / max(w['iterations'], 1):>5.2f} {'':>7} "
+        print(f"{'ratio cold / warm':<35} {c['iterations'] / max(w['iterations'], 1):>5.2f} {'':>7} "
               f"{c['wall_time_s'] / w['wall_time_s']:>9.2f} {c['objective'] / w['objective']:>14.6f}")
+        if args.contacts:
+            for start in ("warm", "cold"):
+                rec, checks = solve(plan, start, knots=4, choose_contacts=True)
+                print(row("  chosen contacts, knots=4", start, rec, checks), flush=True)
         if args.diagnostics:
             rec = blind(plan, args.knots)
             print(row("  diagnostic: blind", "line", rec, "-"))
@@ -158,6 +163,8 @@ def main(argv=None) -> int:
                    choices=["fitted-stratified", "semi-stratified"])
     p.add_argument("--knots", type=int, default=None, help="knot intervals per phase (default 8; scan: 4)")
     p.add_argument("--no-diagnostics", dest="diagnostics", action="store_false")
+    p.add_argument("--contacts", action="store_true",
+                   help="also solve the chosen-contact problem (knots=4) warm and cold (a few minutes)")
     args = p.parse_args(argv)
     if args.knots is None:
         args.knots = 4 if args.scan else 8
