@@ -11,38 +11,11 @@ passes, 1 when a check fails (the plan is written), 2 on bad input or an IPOPT f
 from __future__ import annotations
 
 import argparse
-import math
 import sys
 
+from stratopt.cli._args import count as _count
+from stratopt.cli._args import number as _number
 from stratopt.errors import InvalidInputError
-
-
-def _number(what: str, *, min_value: float | None = None, positive: bool = False):
-    allowed = "a finite number" + (" > 0" if positive else f" >= {min_value:g}" if min_value is not None else "")
-
-    def parse(text: str) -> float:
-        try:
-            x = float(text)
-        except ValueError:
-            raise argparse.ArgumentTypeError(f"{what} must be {allowed}, got {text!r}") from None
-        if not math.isfinite(x) or (positive and not x > 0) or (min_value is not None and x < min_value):
-            raise argparse.ArgumentTypeError(f"{what} must be {allowed}, got {text!r}")
-        return x
-
-    return parse
-
-
-def _count(what: str):
-    def parse(text: str) -> int:
-        try:
-            n = int(text)
-        except ValueError:
-            raise argparse.ArgumentTypeError(f"{what} must be an integer >= 1, got {text!r}") from None
-        if n < 1:
-            raise argparse.ArgumentTypeError(f"{what} must be an integer >= 1, got {text!r}")
-        return n
-
-    return parse
 
 
 def add_parser(sub) -> None:
