@@ -17,13 +17,8 @@ from hand_models import Egg, paper_hand_urdf
 from stratopt.grasp import diagonal_contacts, solve_grasp
 from stratopt.kinematics.fitted_map import object2palm
 from stratopt.kinematics.hand import Hand
+from stratopt.kinematics.so3 import axis_angle as _rot
 from stratopt.plan import Plan
-
-
-def _rot(axis, angle):
-    k = np.asarray(axis, dtype=float) / np.linalg.norm(axis)
-    K = np.array([[0, -k[2], k[1]], [k[2], 0, -k[0]], [-k[1], k[0], 0]])
-    return np.eye(3) + math.sin(angle) * K + (1 - math.cos(angle)) * K @ K
 
 
 def make_plan(angle_deg: float = 6.0, axis=(1.0, 1.0, 1.0), lift: float = 0.15, n_rot: int = 30,
