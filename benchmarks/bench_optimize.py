@@ -4,6 +4,7 @@
     python benchmarks/bench_optimize.py --contacts      # ... and the chosen-contact problem warm and cold
     python benchmarks/bench_optimize.py --scan          # largest angle about [1,1,1] passing every check:
                                                         # the fixed-contact planner vs optimiser-chosen contacts
+    python benchmarks/bench_optimize.py --scan --free-goal   # ... the final grasp chosen too
 
 Default mode: plans the default task (30 deg about [1, 1, 1]) with each method, solves the
 same NLP from the warm start (the plan) and from the cold start (linear interpolation in
@@ -123,7 +124,7 @@ def bench_default(args) -> None:
 
 def bench_scan(args) -> None:
     print(f"largest reorientation about [1, 1, 1] passing every check ({args.methods[0]}, knots per phase "
-          f"{args.knots})")
+          f"{args.knots}; chosen contacts: {'every relocation target, the final grasp too' if args.free_goal else 'every relocation target but the final grasp'})")
     print(machine())
     print(f"{'angle':>6}  {'fixed contacts (planner)':<44}  {'chosen contacts (optimiser)':<60}")
     best = {"fixed": None, "chosen": None}
@@ -141,7 +142,7 @@ def bench_scan(args) -> None:
             best["fixed"] = angle
         t0 = time.perf_counter()
         try:
-            out = optimize_plan(plan, knots=args.knots, choose_contacts=True)
+            out = optimize_plan(plan, knots=args.knots, choose_contacts=True, fix_goal_contacts=not args.free_goal)
             rep2 = check_plan(out)
             chosen = "pass" if rep2.passed else "FAIL " + ",".join(rep2.failed)
             chosen += (f" (clear {rep2.worst('link_clearance'):+.4f}, sigma {rep2.worst('sigma_min'):.3f}, "
@@ -163,6 +164,8 @@ def main(argv=None) -> int:
                    choices=["fitted-stratified", "semi-stratified"])
     p.add_argument("--knots", type=int, default=None, help="knot intervals per phase (default 8; scan: 4)")
     p.add_argument("--no-diagnostics", dest="diagnostics", action="store_false")
+    p.add_argument("--free-goal", action="store_true",
+                   help="scan: let the optimiser choose the final grasp's contacts too (fix_goal_contacts=False)")
     p.add_argument("--contacts", action="store_true",
                    help="also solve the chosen-contact problem (knots=4) warm and cold (a few minutes)")
     args = p.parse_args(argv)

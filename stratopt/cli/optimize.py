@@ -34,10 +34,12 @@ def add_parser(sub) -> None:
                    help="lower bound on sigma_min of every finger Jacobian [length/rad] (default 0.06)")
     p.add_argument("--choose-contacts", action="store_true",
                    help="also choose the relocation targets (u, v), maximising sigma_min and link clearance")
+    p.add_argument("--free-goal-contacts", action="store_true",
+                   help="with --choose-contacts: choose the final grasp's contacts too (default: keep the plan's)")
     p.add_argument("--max-iter", metavar="N", type=_count("--max-iter"), default=500,
                    help="IPOPT iteration limit (default 500)")
     p.add_argument("--friction", metavar="MU", type=_number("--friction", min_value=0.0), default=0.5,
-                   help="friction coefficient for the force-closure check (default 0.5)")
+                   help="friction coefficient of the force-closure check and, with --choose-contacts, constraints (default 0.5)")
     p.add_argument("--quiet", action="store_true", help="do not show IPOPT's progress on stderr")
     p.set_defaults(func=run)
 
@@ -54,6 +56,7 @@ def run(args: argparse.Namespace) -> int:
     try:
         out = optimize_plan(plan, start="cold" if args.cold else "warm", knots=args.knots, z_min=args.z_min,
                             sigma_margin=args.sigma_margin, choose_contacts=args.choose_contacts,
+                            fix_goal_contacts=not args.free_goal_contacts, friction=args.friction,
                             ipopt_options={"max_iter": args.max_iter}, progress=progress)
     except ValueError as err:  # a plan the transcription cannot read (shapes, contacts)
         if isinstance(err, InvalidInputError):
