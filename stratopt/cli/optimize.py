@@ -28,10 +28,12 @@ def add_parser(sub) -> None:
                    help="cold start: linear interpolation in joint space between each phase's end states")
     p.add_argument("--knots", metavar="N", type=_count("--knots"), default=8,
                    help="knot intervals per phase of the contact schedule (default 8)")
-    p.add_argument("--z-min", metavar="X", type=_number("--z-min", min_value=0.0), default=0.02,
-                   help="free fingertip clearance above the surface at the knots [length] (default 0.02)")
-    p.add_argument("--sigma-margin", metavar="X", type=_number("--sigma-margin", min_value=0.0), default=0.06,
-                   help="lower bound on sigma_min of every finger Jacobian [length/rad] (default 0.06)")
+    p.add_argument("--z-min", metavar="X", type=_number("--z-min", min_value=0.0), default=None,
+                   help="free fingertip clearance above the surface at the knots [length] "
+                        "(default 0.4 x the plan's lift: 0.02 for the paper's hand)")
+    p.add_argument("--sigma-margin", metavar="X", type=_number("--sigma-margin", min_value=0.0), default=None,
+                   help="lower bound on sigma_min of every finger Jacobian [length/rad] "
+                        "(default 1.2 x the plan's sigma_min check threshold: 0.06 for the paper's hand)")
     p.add_argument("--choose-contacts", action="store_true",
                    help="also choose the relocation targets (u, v), maximising sigma_min and link clearance")
     p.add_argument("--free-goal-contacts", action="store_true",

@@ -15,6 +15,7 @@ chosen-contact relocations.
 from stratopt.optimize.solve import (
     DEFAULT_IPOPT_OPTIONS,
     SUCCESS_STATUSES,
+    default_margins,
     optimize_plan,
     solver_record_keys,
 )
@@ -38,6 +39,7 @@ __all__ = [
     "Transcription",
     "TranscriptionOptions",
     "cold_start",
+    "default_margins",
     "knot_function",
     "optimize_plan",
     "solver_record_keys",

@@ -34,6 +34,7 @@ from __future__ import annotations
 
 import contextlib
 import dataclasses
+import math
 import os
 import sys
 import tempfile
@@ -45,7 +46,7 @@ import numpy as np
 from stratopt.errors import IKError, InvalidInputError, PlanningError, SolverError, StratoptError
 from stratopt.optimize.transcription import Transcription, TranscriptionOptions
 
-__all__ = ["DEFAULT_IPOPT_OPTIONS", "SUCCESS_STATUSES", "optimize_plan", "solver_record_keys"]
+__all__ = ["DEFAULT_IPOPT_OPTIONS", "SUCCESS_STATUSES", "default_margins", "optimize_plan", "solver_record_keys"]
 
 #: IPOPT return statuses counted as success.
 SUCCESS_STATUSES = ("Solve_Succeeded", "Solved_To_Acceptable_Level")
@@ -91,6 +92,35 @@ def _capture_fd1(sink: list):
                 sink.append(text)
 
 
+#: the paper hand's margins, in its unit (link lengths); :func:`default_margins` scales them.
+PAPER_LIFT = 0.05
+
+
+def default_margins(plan) -> dict:
+    r"""The length-unit margins :func:`optimize_plan` uses when they are left unset, from ``plan``.
+
+    Lengths are in the model's unit (the paper's hand: link lengths; the Allegro: metres),
+    so they are scaled by the task's relocation lift :math:`h` (``plan.task["lift"]``,
+    0.05 for the paper's hand, 0.01 m for the Allegro): ``z_min`` = 0.4 h,
+    ``link_clearance`` = 0.2 h, ``tip_exclusion`` = 2 h (0.02, 0.01, 0.1 for the paper's
+    hand).  ``sigma_margin`` = 1.2 x the plan's ``sigma_min_threshold`` check option
+    (``plan.task["check_options"]``, else the checks' default 0.05), so the checks between
+    knots keep a margin.  Returns ``{"z_min", "sigma_margin", "link_clearance", "tip_exclusion"}``.
+    """
+    from stratopt.checks import DEFAULT_CHECK_OPTIONS, PLAN_CHECK_OPTIONS
+
+    task = plan.task if isinstance(plan.task, dict) else {}
+    checks = task.get(PLAN_CHECK_OPTIONS) if isinstance(task.get(PLAN_CHECK_OPTIONS), dict) else {}
+    try:
+        lift = float(task.get("lift", PAPER_LIFT))
+        sigma = float(checks.get("sigma_min_threshold", DEFAULT_CHECK_OPTIONS["sigma_min_threshold"]))
+    except (TypeError, ValueError) as err:
+        raise InvalidInputError(f"plan.task 'lift' and check option 'sigma_min_threshold' must be numbers: {err}") from err
+    if not (math.isfinite(lift) and lift > 0):
+        lift = PAPER_LIFT
+    return {"z_min": 0.4 * lift, "sigma_margin": 1.2 * sigma, "link_clearance": 0.2 * lift, "tip_exclusion": 2.0 * lift}
+
+
 def _progress_printer(progress):
     if progress is None or progress is False:
         return None
@@ -106,12 +136,13 @@ def optimize_plan(
     *,
     start: str = "warm",
     knots: int = 8,
-    z_min: float = 0.02,
+    z_min: float | None = None,
     z_ramp: float = 0.05,
-    sigma_margin: float = 0.06,
+    sigma_margin: float | None = None,
     joint_margin: float = 0.01,
     quadrant_margin: float = 0.01,
-    link_clearance: float | None = 0.01,
+    link_clearance: float | str | None = "auto",
+    tip_exclusion: float | None = None,
     weights: dict | None = None,
     choose_contacts: bool = False,
     fix_goal_contacts: bool = True,
@@ -134,19 +165,27 @@ def optimize_plan(
         the plan's states at each phase's ends (:func:`~stratopt.optimize.transcription.cold_start`).
     knots : int
         Knot intervals per phase of the contact schedule (every phase and flow boundary is a knot too).
-    z_min : float
-        Free fingertip height above the surface at interior knots [length].
+    z_min : float, optional
+        Free fingertip height above the surface at interior knots [length]; default from
+        the plan (:func:`default_margins`: 0.4 x the task's lift, 0.02 for the paper's hand).
     z_ramp : float
         The z bound ramps from 0 to ``z_min`` over this time after lift-off and before landing [s].
-    sigma_margin : float
-        Lower bound on every finger's :math:`\sigma_{\min}(J_i)` at every knot [length/rad].
+    sigma_margin : float, optional
+        Lower bound on every finger's :math:`\sigma_{\min}(J_i)` at every knot [length/rad];
+        default 1.2 x the plan's ``sigma_min_threshold`` check option (0.06 for the paper's
+        hand, 0.012 m for the Allegro).
     joint_margin : float
         Distance kept from the joint limits [rad].
     quadrant_margin : float
         Distance kept inside the paper's quadrants [length] (paper's policy only).
-    link_clearance : float or None
+    link_clearance : float, "auto" or None
         Clearance beyond the links' collision radius [length] kept where the formulation
-        allows (free fingers, chosen contacts); None: off.
+        allows (free fingers, chosen contacts); "auto": 0.2 x the task's lift (0.01 for the
+        paper's hand); None: off.
+    tip_exclusion : float, optional
+        Distal length of the last link without link points [length]; default 2 x the
+        task's lift (0.1 for the paper's hand, the length its URDF's collision cylinder
+        leaves out).
     weights : dict, optional
         Objective weights ``{"vel": 1.0, "acc": 1e-3, "pull": 0.0, "sigma": 10.0, "clear": 1.0}``.
     choose_contacts : bool
@@ -186,6 +225,14 @@ def optimize_plan(
         raise InvalidInputError(f"unknown start {start!r}; allowed: warm, cold")
     if resample not in ("plan", "knots"):
         raise InvalidInputError(f"unknown resample {resample!r}; allowed: plan, knots")
+    auto = default_margins(plan)
+    z_min = auto["z_min"] if z_min is None else z_min
+    sigma_margin = auto["sigma_margin"] if sigma_margin is None else sigma_margin
+    if isinstance(link_clearance, str):
+        if link_clearance != "auto":
+            raise InvalidInputError(f"link_clearance must be a number, 'auto' or None, got {link_clearance!r}")
+        link_clearance = auto["link_clearance"]
+    tip_exclusion = auto["tip_exclusion"] if tip_exclusion is None else tip_exclusion
     w = {"vel": 1.0, "acc": 1e-3, "pull": 0.0, "sigma": 10.0, "clear": 1.0}
     if weights:
         unknown = set(weights) - set(w)
@@ -194,7 +241,7 @@ def optimize_plan(
         w.update(weights)
     opts = TranscriptionOptions(
         knots_per_phase=knots, z_min=z_min, z_ramp=z_ramp, sigma_margin=sigma_margin, joint_margin=joint_margin,
-        quadrant_margin=quadrant_margin, link_clearance=link_clearance, w_vel=w["vel"], w_acc=w["acc"],
+        quadrant_margin=quadrant_margin, link_clearance=link_clearance, tip_exclusion=tip_exclusion, w_vel=w["vel"], w_acc=w["acc"],
         w_pull=w["pull"], choose_contacts=choose_contacts, fix_goal_contacts=fix_goal_contacts,
         contact_box=contact_box, w_sigma=w["sigma"], w_clear=w["clear"], friction=friction, force_closure=force_closure,
     )
@@ -333,13 +380,15 @@ def _build_plan(tr: Transcription, values: dict, record: dict, resample: str, lo
         q_lin = (1 - lam) * qa + lam * qb
         w_lin = ((1 - lam) * wa + lam * wb).reshape(F, 3)
         R, p = plan.object_rotation[s], plan.object_position[s]
-        targets = object2palm(surface, R, p, w_lin)
+        targets = object2palm(tr.tip_surface, R, p, w_lin)
         tips_lin = hand.fingertip_positions(q_lin)
         lin_drift = max(lin_drift, float(np.max(np.linalg.norm(tips_lin - targets, axis=1))))
         q = q_lin.copy()
         for i in range(1, F + 1):
             try:
-                q = hand.solve_finger_ik(i, targets[i - 1], q)
+                # pure Gauss-Newton from the interpolation (no posture pull on a redundant
+                # finger, no 2 pi wrap): the nearest solution, continuing the trajectory
+                q = hand.solve_finger_ik(i, targets[i - 1], q, null_gain=0.0, wrap=False)
             except IKError as err:
                 raise PlanningError(
                     f"resampling the optimised trajectory failed at t = {plan.times[s]:.3f} s, finger {i}: {err}"
@@ -352,12 +401,12 @@ def _build_plan(tr: Transcription, values: dict, record: dict, resample: str, lo
     knot_drift = 0.0
     for k in range(K):
         tip_k = hand.fingertip_positions(Q[:, k])
-        tgt = object2palm(surface, tr.R[k], tr.p[k], Wk[:, k].reshape(F, 3))
+        tgt = object2palm(tr.tip_surface, tr.R[k], tr.p[k], Wk[:, k].reshape(F, 3))
         glued = sch.contact_of[k] >= 0
         if glued.any():
             knot_drift = max(knot_drift, float(np.max(np.linalg.norm(tip_k[glued] - tgt[glued], axis=1))))
     R_out = plan.object_rotation[samples]
-    sample_targets = np.array([object2palm(surface, R_out[j], plan.object_position[samples[j]], fitted[j])
+    sample_targets = np.array([object2palm(tr.tip_surface, R_out[j], plan.object_position[samples[j]], fitted[j])
                                for j in range(T)])
     in_contact = np.asarray(plan.in_contact[samples], dtype=bool)
     res_drift = float(np.max(np.linalg.norm(tips - sample_targets, axis=2)[in_contact])) if in_contact.any() else 0.0

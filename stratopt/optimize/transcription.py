@@ -79,6 +79,7 @@ from dataclasses import dataclass, field
 import casadi as ca
 import numpy as np
 
+from hand_models.surfaces import OffsetSurface
 from stratopt.errors import InvalidInputError
 from stratopt.kinematics.symbolic import SymbolicHand
 from stratopt.optimize.geometry import (
@@ -342,7 +343,7 @@ def _unwrap_to(v: float, ref: float) -> float:
 
 
 # ------------------------------------------------------------- transcription
-def knot_function(sym_hand, surface, links, signs) -> ca.Function:
+def knot_function(sym_hand, surface, links, signs, clearance_surface=None) -> ca.Function:
     r"""The constraints of one knot as one SX function (mapped over the knots in :class:`Transcription`).
 
     ``(q (nq,), w (3F,), R (9,), p (3,), eps (F,)) -> (res (3F,), E (3F,), quad (2F,), d (L,))``:
@@ -355,7 +356,11 @@ def knot_function(sym_hand, surface, links, signs) -> ca.Function:
     * ``trinv``: :math:`\operatorname{tr}((J_iJ_i^T)^{-1}) = \sum_j \sigma_j^{-2}` per finger
       (the smooth singularity measure rewarded with ``choose_contacts``).
 
-    ``R`` is column-major (``R.reshape(-1, order="F")``).
+    ``R`` is column-major (``R.reshape(-1, order="F")``).  ``surface`` is the one the
+    fingertip frames move on (with fingertip spheres of radius :math:`\rho`, the physical
+    surface offset by :math:`\rho`, :class:`~hand_models.surfaces.OffsetSurface`: then z is
+    the gap between sphere and object, as in ``plan.fitted``); ``clearance_surface`` (default
+    ``surface``) is the one the link points keep away from, the physical object.
     """
     F = len(sym_hand.tip_positions)
     q = sym_hand.q
@@ -378,7 +383,7 @@ def knot_function(sym_hand, surface, links, signs) -> ca.Function:
         quad = ca.SX.zeros(0, 1)
     if links is not None and links.n_points:
         X = links.function(q)
-        dist = clearance_function(surface)
+        dist = clearance_function(surface if clearance_surface is None else clearance_surface)
         d = ca.vertcat(*[dist(ca.mtimes(R.T, X[:, j] - p)) for j in range(links.n_points)])
     else:
         d = ca.SX.zeros(0, 1)
@@ -412,6 +417,10 @@ class Transcription:
         self.options = opt = options or TranscriptionOptions()
         self.hand = hand or plan.hand()
         self.surface = surface or plan.surface_object()
+        # fingertip spheres (plan.tip_radius = rho > 0, e.g. the Allegro hand): the fingertip frames
+        # move on the surface offset by rho, and z of eq. (29) is the sphere-object gap (plan.fitted)
+        self.tip_radius = rho = float(getattr(plan, "tip_radius", 0.0) or 0.0)
+        self.tip_surface = OffsetSurface(self.surface, rho) if rho > 0 else self.surface
         self.schedule = sch = Schedule.from_plan(plan, opt.knots_per_phase)
         if not np.all(np.asarray(plan.in_contact[-1], dtype=bool)):
             raise InvalidInputError("the plan must end with every finger in contact (a grasp)")
@@ -515,7 +524,7 @@ class Transcription:
                 self.notes.append(f"link clearance off: the {self.surface.kind} surface has no implicit_expr")
             else:
                 self.links = link_points(self.hand, opt.link_fractions, opt.tip_exclusion)
-        self.knot_fun = knot_function(self.sym, self.surface, self.links, signs)
+        self.knot_fun = knot_function(self.sym, self.tip_surface, self.links, signs, clearance_surface=self.surface)
         Rcols = ca.DM(self.R.transpose(0, 2, 1).reshape(K, 9).T)  # column-major R per knot
         res, E, quad, d, trinv = self.knot_fun.map(K)(Q, W, Rcols, ca.DM(self.p.T), eps)
 
