@@ -218,5 +218,9 @@ def test_bad_task_input():
 
 
 def test_infeasible_request_is_refused():
-    with pytest.raises(InfeasibleTaskError):
+    with pytest.raises(InfeasibleTaskError) as info:
         plan_reorientation("fitted-stratified", ReorientationTask(angle_deg=100.0, max_segment_deg=5.0), check=False)
+    # one readable line: the request as the user wrote it, not NumPy reprs
+    msg = str(info.value)
+    assert "\n" not in msg and "np.float64" not in msg
+    assert msg.startswith("100 deg about [0.5774, 0.5774, 0.5774] is infeasible with fitted-stratified: ")

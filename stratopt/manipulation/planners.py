@@ -254,7 +254,7 @@ def plan_reorientation(
     try:
         segs = generate_subsegments(task, surface, policy, contacts0)
     except InfeasibleTaskError as err:
-        raise InfeasibleTaskError(f"{task.angle_deg:g} deg about {list(np.round(task.axis, 4))} is infeasible: {err}") from err
+        raise InfeasibleTaskError(f"{task.angle_deg:g} deg about {np.round(task.axis, 4).tolist()} is infeasible: {err}") from err
     if method == "fitted-stratified" and task.target_contacts is not None:
         last = segs[-1]
         tc = np.asarray(task.target_contacts, dtype=float)
@@ -290,7 +290,7 @@ def plan_reorientation(
                                 null_target=null_q)
     except InfeasibleTaskError as err:
         raise InfeasibleTaskError(
-            f"{task.angle_deg:g} deg about {list(np.round(task.axis, 4))} is infeasible with {method}: {err}"
+            f"{task.angle_deg:g} deg about {np.round(task.axis, 4).tolist()} is infeasible with {method}: {err}"
         ) from err
     T = samples.times.size
     tips = np.array([hand.fingertip_positions(q) for q in samples.q])
@@ -345,7 +345,7 @@ def plan_reorientation(
             r = bad[0]
             phi = _angle_at(plan, r.time)
             raise InfeasibleTaskError(
-                f"{task.angle_deg:g} deg about {list(np.round(task.axis, 4))} is infeasible with {method}: "
+                f"{task.angle_deg:g} deg about {np.round(task.axis, 4).tolist()} is infeasible with {method}: "
                 f"check {r.name} fails (worst {r.worst:.4g} vs threshold {r.threshold:g} at t = {r.time:.2f} s, "
                 f"object turned {phi:.1f} deg" + (f", finger {r.finger}" if r.finger else "") + ")"
                 + (f"; also failing: {', '.join(x.name for x in bad[1:])}" if len(bad) > 1 else "")
