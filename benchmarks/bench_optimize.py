@@ -2,6 +2,7 @@
 
     python benchmarks/bench_optimize.py                 # the default task, warm and cold, both methods
     python benchmarks/bench_optimize.py --contacts      # ... and the chosen-contact problem warm and cold
+    python benchmarks/bench_optimize.py --allegro       # the Allegro hand's default task, warm and cold
     python benchmarks/bench_optimize.py --scan          # largest angle about [1,1,1] passing every check:
                                                         # the fixed-contact planner vs optimiser-chosen contacts
     python benchmarks/bench_optimize.py --scan --free-goal   # ... the final grasp chosen too
@@ -10,10 +11,12 @@ Default mode: plans the default task (30 deg about [1, 1, 1]) with each method, 
 same NLP from the warm start (the plan) and from the cold start (linear interpolation in
 joint space between each phase's end states), re-checks both results with
 ``stratopt.checks.check_plan`` and prints one row per solve plus the ratios cold / warm.
-Two diagnostic rows follow (``--no-diagnostics`` skips them): the same NLP from a *blind*
-start (one straight line in joint space from the plan's first to its last state, ignoring
-every phase end), and warm/cold with IPOPT's warm-start settings (small initial barrier
-parameter and bound push), to show where the iterations go.
+Diagnostic rows follow (``--no-diagnostics`` skips them), to show where the iterations go:
+the same NLP from a *blind* start (one straight line in joint space from the plan's first
+to its last state, ignoring every phase end); warm/cold with IPOPT's warm-start settings
+(small initial barrier parameter and bound push); and the *oracle*: the NLP started at
+its own optimum (primal only, with the default and the warm-start settings; then with the
+optimal multipliers as well), the floor that no initial guess from a plan can beat.
 
 Scan mode: for every angle, plans with the fixed x = +-y contacts (the paper's policy) and
 checks; then optimises the same plan with ``choose_contacts=True`` and checks the result.
@@ -34,7 +37,7 @@ import numpy as np
 from stratopt.checks import check_plan
 from stratopt.errors import SolverError, StratoptError
 from stratopt.manipulation import ReorientationTask, plan_reorientation
-from stratopt.optimize import Transcription, TranscriptionOptions, optimize_plan
+from stratopt.optimize import Transcription, TranscriptionOptions, default_margins, optimize_plan
 from stratopt.optimize.solve import _solve
 
 
@@ -75,7 +78,7 @@ def solve(plan, start, **kw):
 
 def blind(plan, knots: int) -> dict:
     """The NLP from one straight joint-space line between the plan's first and last states."""
-    tr = Transcription(plan, TranscriptionOptions(knots_per_phase=knots))
+    tr = Transcription(plan, TranscriptionOptions(knots_per_phase=knots, **default_margins(plan)))
     v = tr.initial_values("cold")
     s = (tr.t - tr.t[0]) / (tr.t[-1] - tr.t[0])
     v["Q"] = plan.q[0][:, None] * (1 - s)[None, :] + plan.q[-1][:, None] * s[None, :]
@@ -87,16 +90,60 @@ def blind(plan, knots: int) -> dict:
     return rec
 
 
+def oracle(plan, knots: int) -> list:
+    """Rows (label, record) of the NLP started *at its own optimum*: the floor no initial guess can beat.
+
+    The optimum comes from a warm solve; it is then given back as the initial point (primal
+    only, as a plan could give it) with IPOPT's default options and with its warm-start
+    barrier settings, and finally with the optimal multipliers too (which no plan has).
+    """
+    opts = TranscriptionOptions(knots_per_phase=knots, **default_margins(plan))
+    tr = Transcription(plan, opts)
+    tr.set_initial(tr.initial_values("warm"))
+    _, sol, _ = _solve(tr, "warm", None, None)
+    vals, lam = tr.values(sol), sol.value(tr.opti.lam_g)
+    rows = []
+    for label, ip, duals in (
+            ("  oracle: optimum, default", None, False),
+            ("  oracle: optimum, mu0=1e-4", WARM_IPOPT, False),
+            ("  oracle: optimum + duals", {"mu_init": 1e-9, "warm_start_init_point": "yes",
+                                           "warm_start_bound_push": 1e-9, "warm_start_mult_bound_push": 1e-9,
+                                           "warm_start_slack_bound_push": 1e-9}, True)):
+        t2 = Transcription(plan, opts)
+        t2.set_initial(vals)
+        if duals:
+            t2.opti.set_initial(t2.opti.lam_g, lam)
+        try:
+            rec, _, _ = _solve(t2, "warm", ip, None)
+        except SolverError as err:
+            rec = err.record
+        rows.append((label, rec))
+    return rows
+
+
+#: IPOPT's usual warm-start settings for an interior-point method (small initial barrier and bound push).
+WARM_IPOPT = {"mu_init": 1e-4, "bound_push": 1e-6, "bound_frac": 1e-6}
+
+
 def bench_default(args) -> None:
     task = ReorientationTask()
-    print(f"default task: {task.angle_deg:g} deg about [1, 1, 1], subsegments of {task.max_segment_deg:g} deg, "
-          f"knots per phase {args.knots}")
+    if args.allegro:
+        print(f"Allegro default task: 30 deg about the thumb axis, 5 deg subsegments (docs/allegro.md), "
+              f"knots per phase {args.knots}")
+    else:
+        print(f"default task: {task.angle_deg:g} deg about [1, 1, 1], subsegments of {task.max_segment_deg:g} deg, "
+              f"knots per phase {args.knots}")
     print(machine())
     for method in args.methods:
         t0 = time.perf_counter()
-        plan = plan_reorientation(method, task, check=False)
+        if args.allegro:
+            from stratopt.manipulation.allegro import plan_allegro_reorientation
+
+            plan = plan_allegro_reorientation(method, check=False)
+        else:
+            plan = plan_reorientation(method, task, check=False)
         t_plan = time.perf_counter() - t0
-        tr = Transcription(plan, TranscriptionOptions(knots_per_phase=args.knots))
+        tr = Transcription(plan, TranscriptionOptions(knots_per_phase=args.knots, **default_margins(plan)))
         print(f"\n{method}: {plan.n_samples} samples, {len(tr.schedule.phases)} phases, {tr.K} knots, "
               f"{tr.opti.nx} variables, {tr.opti.ng} constraints; planning {t_plan:.2f} s; "
               f"plan checks: {'pass' if check_plan(plan).passed else 'FAIL'}")
@@ -116,10 +163,11 @@ def bench_default(args) -> None:
         if args.diagnostics:
             rec = blind(plan, args.knots)
             print(row("  diagnostic: blind", "line", rec, "-"))
-            ws = {"mu_init": 1e-4, "bound_push": 1e-6, "bound_frac": 1e-6}
             for start in ("warm", "cold"):
-                rec, checks = solve(plan, start, knots=args.knots, ipopt_options=ws)
+                rec, checks = solve(plan, start, knots=args.knots, ipopt_options=WARM_IPOPT)
                 print(row("  diagnostic: mu0=1e-4", start, rec, checks))
+            for label, rec in oracle(plan, args.knots):
+                print(row(label, "opt", rec, "-"), flush=True)
 
 
 def bench_scan(args) -> None:
@@ -166,6 +214,8 @@ def main(argv=None) -> int:
     p.add_argument("--no-diagnostics", dest="diagnostics", action="store_false")
     p.add_argument("--free-goal", action="store_true",
                    help="scan: let the optimiser choose the final grasp's contacts too (fix_goal_contacts=False)")
+    p.add_argument("--allegro", action="store_true",
+                   help="default mode on the Allegro hand's default task (fingertip spheres, metres) instead")
     p.add_argument("--contacts", action="store_true",
                    help="also solve the chosen-contact problem (knots=4) warm and cold (a few minutes)")
     args = p.parse_args(argv)
