@@ -11,8 +11,11 @@ from plan_factory import _rot
 from test_checks import clear_plan
 
 from stratopt.errors import InvalidInputError
+from stratopt.manipulation.allegro import plan_allegro_reorientation
+from stratopt.viz.contacts import contact_points
 from stratopt.viz.figures import (
     FIGURE_NAMES,
+    contact_points_object,
     figure_contacts_3d,
     figure_joint_angles,
     figure_orientation_and_fitted,
@@ -67,6 +70,34 @@ def test_orientation_angles_sum_the_palm_frame_rotation():
                     in_contact=plan.in_contact[:11], fitted=plan.fitted[:11], fingertips_palm=plan.fingertips_palm[:11],
                     active_input=plan.active_input[:11], stratum=plan.stratum[:11])
     np.testing.assert_allclose(orientation_angles(p2)[-1], [0.3, 0, 0], atol=1e-14)
+
+
+def to_object_frame(plan, x):
+    return np.einsum("tji,tfj->tfi", plan.object_rotation, x - plan.object_position[:, None, :])
+
+
+def test_contact_points_of_fingertip_spheres_are_on_the_object(tmp_path):
+    """Fig. 8 of an Allegro plan (fingertip spheres of radius rho): the points drawn are each
+    sphere's point nearest the object, on the surface in contact, rho from the fingertip frame."""
+    plan = plan_allegro_reorientation(angle_deg=10.0)
+    rho = plan.tip_radius
+    assert rho > 0 and plan.in_contact.any() and not plan.in_contact.all()
+    pts = contact_points_object(plan)
+    assert pts.shape == plan.fingertips_palm.shape
+    r = plan.surface_object().radius  # the object frame's origin is the sphere's centre
+    assert np.abs(np.linalg.norm(pts, axis=-1) - r)[plan.in_contact].max() < 1e-9
+    tips = to_object_frame(plan, plan.fingertips_palm)
+    assert np.abs(np.linalg.norm(pts - tips, axis=-1) - rho).max() < 1e-9
+    np.testing.assert_allclose(pts, to_object_frame(plan, contact_points(plan)), rtol=0, atol=1e-15)
+    assert_real_png(figure_contacts_3d(plan, tmp_path / "c.png"))
+
+
+def test_contact_points_of_point_fingertips_are_the_fingertips():
+    plan = clear_plan()
+    assert plan.tip_radius == 0
+    np.testing.assert_allclose(contact_points_object(plan), to_object_frame(plan, plan.fingertips_palm),
+                               rtol=0, atol=1e-9)
+    np.testing.assert_allclose(contact_points(plan), plan.fingertips_palm, rtol=0, atol=1e-9)
 
 
 def test_bad_requests(tmp_path):

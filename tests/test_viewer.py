@@ -23,9 +23,12 @@ import umsgpack
 from hand_models import Sphere, allegro_package_dir, allegro_urdf_path
 from stratopt.cli import main
 from stratopt.errors import InvalidInputError, PlanFormatError
+from stratopt.kinematics.fitted_map import object2palm
 from stratopt.kinematics.hand import Hand
+from stratopt.manipulation.allegro import plan_allegro_reorientation
 from stratopt.plan import Plan
 from stratopt.viz import meshcat_scene as ms
+from stratopt.viz.contacts import contact_points
 from stratopt.viz.html import remote_urls, viewer_bundle
 from tests.plan_factory import make_plan
 
@@ -230,6 +233,69 @@ def test_allegro_meshes_are_embedded():
     assert len(objs) == scene.visual_model.ngeoms == 21
     stl = [o for o in objs if o["object"]["geometries"][0].get("format") == "stl"]
     assert len(stl) == 21 and all(len(o["object"]["geometries"][0]["data"].data) > 1000 for o in stl)
+
+
+@pytest.fixture(scope="module")
+def allegro_reorientation() -> Plan:
+    """A planned Allegro plan with fingertip spheres: 10 deg, fingers relocating."""
+    return plan_allegro_reorientation(angle_deg=10.0)
+
+
+def drawn_marker_positions(scene: ms.PlanScene, w: ms.RecordingWindow) -> tuple[np.ndarray, ...]:
+    """What the page draws: (F, 3) static marker positions (the pose shown), the (K, F, 3)
+    animation track, the (T, F, 3) traces (below the trace cap: every sample)."""
+    F = scene.plan.n_fingers
+    static = np.array([np.array(umsgpack.unpackb(node(w, f"plan/contacts/finger{i}").transform)["matrix"])
+                       .reshape(4, 4).T[:3, 3] for i in range(1, F + 1)])
+    clips = animation_clips(w)
+    anim = np.stack([np.array(track(clips[f"/meshcat/plan/contacts/finger{i}"], "position")[1])
+                     for i in range(1, F + 1)], axis=1)
+    objects = {c["path"]: c for c in decoded(w) if c["type"] == "set_object"}
+    traces = []
+    for i in range(1, F + 1):
+        arr = objects[f"/meshcat/plan/traces/finger{i}"]["object"]["geometries"][0]["data"]["attributes"]["position"]
+        traces.append(np.frombuffer(arr["array"].data, dtype=np.float32).reshape(-1, 3))
+    return static, anim, np.stack(traces, axis=1)
+
+
+def test_markers_sit_on_the_object_for_fingertip_spheres(allegro_reorientation):
+    """Fingertip spheres: the fingertip frame is the sphere's centre, rho off the object; the
+    markers and traces are at the sphere's point nearest the object, on the surface in contact."""
+    p = allegro_reorientation
+    rho = p.tip_radius
+    assert rho > 0 and p.in_contact.any() and not p.in_contact.all()
+    k = int(np.nonzero(~p.in_contact[:, 0])[0][0])  # finger 1's first relocation sample
+    scene, w = recorded(p, sample=k)
+    x = scene.marker_positions
+    assert x.shape == p.fingertips_palm.shape
+    np.testing.assert_array_equal(x, contact_points(p))
+    r = p.surface_object().radius
+    dist = np.linalg.norm(x - p.object_position[:, None, :], axis=-1)
+    assert np.abs(dist - r)[p.in_contact].max() < 1e-9  # on the sphere whenever in contact
+    assert np.abs(np.linalg.norm(x - p.fingertips_palm, axis=-1) - rho).max() < 1e-9  # rho from the frame
+    for k2 in (0, k):  # eq. (29) on the physical surface, sample by sample
+        ref = object2palm(p.surface_object(), p.object_rotation[k2], p.object_position[k2], p.fitted[k2])
+        np.testing.assert_allclose(x[k2], ref, rtol=0, atol=1e-15)
+    static, anim, traces = drawn_marker_positions(scene, w)
+    assert len(traces) == p.n_samples
+    np.testing.assert_allclose(static, x[k], rtol=0, atol=1e-6)  # float32 on the wire
+    np.testing.assert_allclose(anim, x[scene.frames], rtol=0, atol=1e-6)
+    np.testing.assert_allclose(traces, x, rtol=0, atol=1e-6)
+
+
+def test_markers_are_the_fingertip_frames_for_point_fingertips(plan):
+    """Point fingertips (the paper's hand): the markers are at fingertips_palm, which is also
+    what eq. (29) of plan.fitted on the surface gives."""
+    assert plan.tip_radius == 0
+    scene, w = recorded(plan)
+    np.testing.assert_allclose(scene.marker_positions, plan.fingertips_palm, rtol=0, atol=1e-9)
+    surface = plan.surface_object()
+    eq29 = np.array([object2palm(surface, plan.object_rotation[k], plan.object_position[k], plan.fitted[k])
+                     for k in range(plan.n_samples)])
+    np.testing.assert_allclose(eq29, plan.fingertips_palm, rtol=0, atol=1e-9)
+    _, anim, traces = drawn_marker_positions(scene, w)
+    np.testing.assert_allclose(anim, plan.fingertips_palm[scene.frames], rtol=0, atol=1e-6)
+    np.testing.assert_allclose(traces, plan.fingertips_palm, rtol=0, atol=1e-6)
 
 
 def test_allegro_package_dir_inside_the_package_is_completed():

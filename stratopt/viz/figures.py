@@ -15,8 +15,13 @@ r"""Static figures of a :class:`~stratopt.plan.Plan` (matplotlib, PNG), analogs 
 
 Everything is drawn with the Agg canvas (headless, no pyplot state) into memory and
 written atomically, so a failure never leaves a partial PNG.  Contact points and
-free paths are recomputed with Pinocchio from ``plan.q``; the fitted coordinates
-shown are the plan's own (``plan.fitted``).
+free paths (:func:`contact_points_object`) are recomputed with Pinocchio from
+``plan.q`` for point fingertips (the paper's hand).  For fingertip spheres
+(``plan.tip_radius`` > 0, the Allegro hand) the fingertip frame is the sphere's centre,
+``tip_radius`` off the object, so the points drawn are instead each sphere's point
+nearest the object, from ``plan.fitted`` on the surface
+(:func:`stratopt.viz.contacts.contact_points`): on the surface while in contact.
+The fitted coordinates shown are the plan's own (``plan.fitted``).
 """
 
 from __future__ import annotations
@@ -29,9 +34,11 @@ import numpy as np
 
 from stratopt.errors import InvalidInputError
 from stratopt.io import check_writable, write_bytes_atomic
+from stratopt.viz.contacts import contact_points
 
 __all__ = [
     "FIGURE_NAMES",
+    "contact_points_object",
     "figure_contacts_3d",
     "figure_joint_angles",
     "figure_orientation_and_fitted",
@@ -214,10 +221,18 @@ def figure_joint_angles(plan, path: str | os.PathLike, finger: int = 1) -> Path:
     return _save(fig, path)
 
 
-def _tips_object_frame(plan) -> np.ndarray:
-    """(T, F, 3) fingertips in the object frame from Pinocchio FK."""
-    hand = plan.hand()
-    tips = np.array([hand.fingertip_positions(q) for q in plan.q])
+def contact_points_object(plan) -> np.ndarray:
+    """(T, F, 3) the point of every fingertip nearest the object, in the object frame.
+
+    Point fingertips (``plan.tip_radius`` 0): the fingertip frames from Pinocchio FK of
+    ``plan.q``.  Fingertip spheres: :func:`stratopt.viz.contacts.contact_points` (the
+    sphere's point nearest the object, from ``plan.fitted``), not the sphere's centre.
+    """
+    if plan.tip_radius == 0:
+        hand = plan.hand()
+        tips = np.array([hand.fingertip_positions(q) for q in plan.q])
+    else:
+        tips = contact_points(plan)
     return np.einsum("tji,tfj->tfi", plan.object_rotation, tips - plan.object_position[:, None, :])
 
 
@@ -228,7 +243,7 @@ def figure_contacts_3d(plan, path: str | os.PathLike, mesh_resolution: tuple[int
     check_writable(path)
     surface = plan.surface_object()
     mesh = surface.mesh(*mesh_resolution)
-    tips = _tips_object_frame(plan)
+    tips = contact_points_object(plan)
     fig = _new_figure(8.0, 7.5)
     ax = fig.add_subplot(1, 1, 1, projection="3d")
     tri = mesh.vertices[mesh.faces]

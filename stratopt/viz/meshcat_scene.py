@@ -13,14 +13,23 @@ path                            content
                                 ``object_position``)
 ``plan/object/frame``           the object frame K_o (a triad, moves with the object)
 ``plan/palm_frame``             the palm frame K_p (a triad: x red, y green, z blue)
-``plan/contacts/finger<i>``     a sphere at fingertip i (``fingertips_palm``): green
+``plan/contacts/finger<i>``     a sphere at the point of fingertip i nearest the object
+                                (:attr:`PlanScene.marker_positions`, from
+                                :func:`~stratopt.viz.contacts.contact_points`): green
                                 (:data:`COLOR_IN_CONTACT`) while ``in_contact``, orange
                                 (:data:`COLOR_RELOCATING`) while the finger relocates;
                                 drawn on top of everything, so never hidden
-``plan/traces/finger<i>``       the whole fingertip path in the palm frame (a polyline of at
+``plan/traces/finger<i>``       the path of that point in the palm frame (a polyline of at
                                 most about :data:`DEFAULT_MAX_TRACE_POINTS` samples), green
                                 where the finger is in contact, orange where it relocates
 ==============================  ==============================================================
+
+Markers and traces are not at the fingertip frame (``fingertips_palm``) but at the
+fingertip's point nearest the object: for a hand with fingertip spheres
+(``plan.tip_radius`` > 0, the Allegro hand) the frame is the sphere's centre, inside
+the fingertip and ``tip_radius`` off the object, while the contact is on the object's
+surface.  For point fingertips (the paper's hand) the two coincide and
+``fingertips_palm`` is used as it is.
 
 The animation (:meth:`PlanScene.animation`) has one clip per moving node, all spanning
 the same playback interval, so looping stays in step.  Keyframes are a subsample of
@@ -66,6 +75,7 @@ from meshcat.servers.tree import SceneTree, find_node, walk
 from stratopt.errors import InvalidInputError, PlanFormatError, StratoptError
 from stratopt.io import check_writable, write_text_atomic
 from stratopt.plan import Plan
+from stratopt.viz.contacts import contact_points
 from stratopt.viz.html import page_html, remote_urls
 
 __all__ = [
@@ -392,6 +402,10 @@ class PlanScene:
     radius : float
         Radius about the palm origin of a ball holding the object and the hand at
         sample 0 and every fingertip sample.
+    marker_positions : ndarray, shape (T, F, 3)
+        Palm-frame positions of the contact markers and traces: the point of each
+        fingertip nearest the object (:func:`~stratopt.viz.contacts.contact_points`;
+        ``plan.fingertips_palm`` for point fingertips).
 
     Raises
     ------
@@ -444,6 +458,12 @@ class PlanScene:
         pts = [self.object_mesh.vertices @ plan.object_rotation[0].T + plan.object_position[0],
                plan.fingertips_palm.reshape(-1, 3), P[0, :, :3, 3]]
         self.radius = float(max(np.max(np.linalg.norm(np.vstack(pts), axis=1)), 1e-3))
+        try:
+            self.marker_positions = contact_points(plan)
+        except StratoptError:
+            raise
+        except Exception as err:
+            raise PlanFormatError(f"plan field 'fitted' cannot be mapped to the surface: {_first_line(err)}") from err
         if contact_radius is None:
             contact_radius = 0.04 * self.radius
         elif not (isinstance(contact_radius, (int, float)) and math.isfinite(contact_radius) and contact_radius > 0):
@@ -552,7 +572,7 @@ class PlanScene:
         idx = _thin(self.plan.n_samples, self.max_trace_points, np.concatenate([change, change + 1]))
         if len(idx) < 2:
             idx = np.concatenate([idx, idx])
-        p = self.plan.fingertips_palm[idx, i - 1]
+        p = self.marker_positions[idx, i - 1]
         colors = np.where(c[idx][:, None], _rgb(COLOR_IN_CONTACT), _rgb(COLOR_RELOCATING))
         return mg.Line(
             mg.PointsGeometry(position=p.T.astype(np.float32), color=colors.T.astype(np.float32)),
@@ -570,7 +590,7 @@ class PlanScene:
         self._viz.display(self.plan.q[k])
         vis[self.object_path].set_transform(self.object_transform(k))
         for i in range(1, self.plan.n_fingers + 1):
-            vis[self.contact_path(i)].set_transform(mtf.translation_matrix(self.plan.fingertips_palm[k, i - 1]))
+            vis[self.contact_path(i)].set_transform(mtf.translation_matrix(self.marker_positions[k, i - 1]))
             on = bool(self.plan.in_contact[k, i - 1])
             vis[self.contact_path(i, "in_contact")].set_property("visible", on)
             vis[self.contact_path(i, "relocating")].set_property("visible", not on)
@@ -593,7 +613,7 @@ class PlanScene:
                 frame[self.object_path].set_transform(self.object_transform(k))
             for i in range(1, plan.n_fingers + 1):
                 frame[self.contact_path(i)].set_property(
-                    "position", "vector3", [float(x) for x in plan.fingertips_palm[k, i - 1]])
+                    "position", "vector3", [float(x) for x in self.marker_positions[k, i - 1]])
         T = plan.n_samples
         for i in range(1, plan.n_fingers + 1):
             c = plan.in_contact[:, i - 1]
