@@ -14,9 +14,10 @@ joint space between each phase's end states), re-checks both results with
 Diagnostic rows follow (``--no-diagnostics`` skips them), to show where the iterations go:
 the same NLP from a *blind* start (one straight line in joint space from the plan's first
 to its last state, ignoring every phase end); warm/cold with IPOPT's warm-start settings
-(small initial barrier parameter and bound push); and the *oracle*: the NLP started at
-its own optimum (primal only, with the default and the warm-start settings; then with the
-optimal multipliers as well), the floor that no initial guess from a plan can beat.
+(small initial barrier parameter and bound push) and with its adaptive barrier update;
+and the *oracle*: the NLP started at its own optimum (primal only, with each of the three
+settings; then with the optimal multipliers as well), the floor that no initial guess
+from a plan can beat.
 
 Scan mode: for every angle, plans with the fixed x = +-y contacts (the paper's policy) and
 checks; then optimises the same plan with ``choose_contacts=True`` and checks the result.
@@ -58,11 +59,11 @@ def machine() -> str:
 
 
 def row(label, start, rec, checks) -> str:
-    return (f"{label:<28} {start:<6} {rec['iterations']:>5} {rec['success']!s:>7} {rec['wall_time_s']:>9.2f} "
+    return (f"{label:<30} {start:<6} {rec['iterations']:>5} {rec['success']!s:>7} {rec['wall_time_s']:>9.2f} "
             f"{rec['objective']:>14.6f} {rec['max_violation']:>10.1e}  {checks}")
 
 
-HEADER = (f"{'plan':<28} {'start':<6} {'iters':>5} {'success':>7} {'wall [s]':>9} {'objective':>14} "
+HEADER = (f"{'plan':<30} {'start':<6} {'iters':>5} {'success':>7} {'wall [s]':>9} {'objective':>14} "
           f"{'max viol':>10}  checks")
 
 
@@ -106,6 +107,7 @@ def oracle(plan, knots: int) -> list:
     for label, ip, duals in (
             ("  oracle: optimum, default", None, False),
             ("  oracle: optimum, mu0=1e-4", WARM_IPOPT, False),
+            ("  oracle: optimum, adaptive mu", ADAPTIVE_IPOPT, False),
             ("  oracle: optimum + duals", {"mu_init": 1e-9, "warm_start_init_point": "yes",
                                            "warm_start_bound_push": 1e-9, "warm_start_mult_bound_push": 1e-9,
                                            "warm_start_slack_bound_push": 1e-9}, True)):
@@ -123,6 +125,9 @@ def oracle(plan, knots: int) -> list:
 
 #: IPOPT's usual warm-start settings for an interior-point method (small initial barrier and bound push).
 WARM_IPOPT = {"mu_init": 1e-4, "bound_push": 1e-6, "bound_frac": 1e-6}
+
+#: IPOPT's adaptive barrier update (mu from the iterate's complementarity, not a fixed schedule).
+ADAPTIVE_IPOPT = {"mu_strategy": "adaptive"}
 
 
 def bench_default(args) -> None:
@@ -154,7 +159,7 @@ def bench_default(args) -> None:
             recs[start] = rec
             print(row(method, start, rec, checks))
         w, c = recs["warm"], recs["cold"]
-        print(f"{'ratio cold / warm':<35} {c['iterations'] / max(w['iterations'], 1):>5.2f} {'':>7} "
+        print(f"{'ratio cold / warm':<37} {c['iterations'] / max(w['iterations'], 1):>5.2f} {'':>7} "
               f"{c['wall_time_s'] / w['wall_time_s']:>9.2f} {c['objective'] / w['objective']:>14.6f}")
         if args.contacts:
             for start in ("warm", "cold"):
@@ -163,9 +168,10 @@ def bench_default(args) -> None:
         if args.diagnostics:
             rec = blind(plan, args.knots)
             print(row("  diagnostic: blind", "line", rec, "-"))
-            for start in ("warm", "cold"):
-                rec, checks = solve(plan, start, knots=args.knots, ipopt_options=WARM_IPOPT)
-                print(row("  diagnostic: mu0=1e-4", start, rec, checks))
+            for label, ip in (("  diagnostic: mu0=1e-4", WARM_IPOPT), ("  diagnostic: adaptive mu", ADAPTIVE_IPOPT)):
+                for start in ("warm", "cold"):
+                    rec, checks = solve(plan, start, knots=args.knots, ipopt_options=ip)
+                    print(row(label, start, rec, checks), flush=True)
             for label, rec in oracle(plan, args.knots):
                 print(row(label, "opt", rec, "-"), flush=True)
 

@@ -30,6 +30,7 @@ from stratopt.optimize import (
     warm_start,
 )
 from stratopt.optimize.geometry import clearance_function, link_points, singularity_function
+from stratopt.optimize.solve import _solve
 
 SMALL_TASK = ReorientationTask(angle_deg=5.0, max_segment_deg=2.5)
 KNOTS = 3
@@ -181,6 +182,38 @@ def test_cold_start_reaches_the_same_optimum(plan, warm):
     assert cold.solver["start"] == "cold" and cold.solver["success"]
     # both starts solve the same NLP; here they find the same local optimum (to IPOPT's tol)
     assert cold.solver["objective"] == pytest.approx(warm.solver["objective"], rel=1e-6)
+
+
+def test_no_primal_start_is_3x_cheaper_than_the_cold_start(plan):
+    """Issue 6's target (the warm start needs >= 3x fewer IPOPT iterations) is out of reach
+    for this NLP, whatever the initial guess: started at the NLP's *own optimum*, with the
+    same options, IPOPT still needs about as many iterations as from the cold start, since
+    its barrier schedule (mu from 0.1 down to the tolerance), not the initial point, sets the
+    count.  Only with the optimal multipliers as well, which no kinematic plan carries, does it
+    stop at once.  Recorded in docs/optimization.md ("The 3x target")."""
+    opts = TranscriptionOptions(knots_per_phase=KNOTS)
+    tr = Transcription(plan, opts)
+    tr.set_initial(tr.initial_values("warm"))
+    rec_warm, sol, _ = _solve(tr, "warm", None, None)
+    optimum, duals = tr.values(sol), sol.value(tr.opti.lam_g)
+    cold = Transcription(plan, opts)
+    cold.set_initial(cold.initial_values("cold"))
+    rec_cold, _, _ = _solve(cold, "cold", None, None)
+    oracle = Transcription(plan, opts)
+    oracle.set_initial(optimum)
+    rec_oracle, _, _ = _solve(oracle, "warm", None, None)
+    assert rec_oracle["objective"] == pytest.approx(rec_warm["objective"], rel=1e-6)
+    # the best possible primal start still needs more than a third of the cold start's iterations
+    # (measured: warm 9, cold 10, the optimum itself 10)
+    assert rec_cold["iterations"] < 3 * rec_oracle["iterations"]
+    primal_dual = Transcription(plan, opts)
+    primal_dual.set_initial(optimum)
+    primal_dual.opti.set_initial(primal_dual.opti.lam_g, duals)
+    rec_pd, _, _ = _solve(primal_dual, "warm", {"mu_init": 1e-9, "warm_start_init_point": "yes",
+                                                 "warm_start_bound_push": 1e-9, "warm_start_mult_bound_push": 1e-9,
+                                                 "warm_start_slack_bound_push": 1e-9}, None)
+    assert rec_pd["iterations"] <= 2
+    assert rec_pd["objective"] == pytest.approx(rec_warm["objective"], rel=1e-6)
 
 
 def test_optimised_plan_passes_the_checks(plan, warm):
