@@ -26,6 +26,9 @@ joint_limits         min(q - lower, upper - q) over finger joints  >= 0       ra
 link_clearance       min coal distance from every finger (and      >= 0       length
                      palm) collision geometry to the object,
                      minus the mesh error
+finger_clearance     min coal distance between the collision       >= 0       length
+                     geometries of two different fingers
+                     (fingertip geometry included, palm not)
 force_closure        min over the stances that occur of the        >= 1e-6    1 (normalised
                      Ferrari-Canny radius of the origin-centred               wrench)
                      ball in the hull of the primitive wrenches
@@ -100,6 +103,7 @@ CHECK_NAMES: tuple[str, ...] = (
     "sigma_min",
     "joint_limits",
     "link_clearance",
+    "finger_clearance",
     "force_closure",
 )
 
@@ -119,6 +123,7 @@ DEFAULT_CHECK_OPTIONS: dict[str, float] = {
     "free_tip_threshold": 0.0,
     "quadrant_threshold": 0.0,
     "clearance_threshold": 0.0,
+    "finger_clearance_threshold": 0.0,
     "force_closure_threshold": 1e-6,
 }
 
@@ -127,6 +132,12 @@ PLAN_CHECK_OPTIONS = "check_options"
 
 #: rotation matrices further than this from orthonormal are rejected (a malformed plan).
 _ROTATION_TOL = 1e-6
+
+#: GJK and EPA tolerances of the finger-clearance queries.  coal's default 1e-6 overestimated a
+#: cylinder-cylinder distance of 1.4 by 2.3e-6 (GJK) on the default plan and a 0.0059 overlap of two
+#: crossing cylinders by 3.5e-7 (EPA); with 1e-9 both agree with closed forms to 1e-9 / 1e-15, at no
+#: measurable cost (0.100 vs 0.099 s on the default plan).
+_FINGER_COAL_TOLERANCE = 1e-9
 
 
 # --------------------------------------------------------------------------- results
@@ -407,7 +418,13 @@ def _object_hull(surface_key: tuple, n_u: int, n_v: int) -> _ObjectHull:
 
 @dataclass(frozen=True)
 class _HandGeometry:
-    """Pinocchio model, collision geometry and which finger each geometry belongs to."""
+    """Pinocchio model, collision geometry and which finger each geometry belongs to.
+
+    ``geom_*`` are the geometries of link clearance (fingers and palm, the fingertip zone
+    excluded); ``finger_geom_*`` those of finger clearance (every geometry whose parent
+    joint is a finger joint, fingertip geometry included) and ``finger_pairs`` the pairs
+    (indices into ``finger_geom_ids``) on two different fingers.
+    """
 
     hand: Any
     geom_model: Any
@@ -417,6 +434,12 @@ class _HandGeometry:
     geom_radius: np.ndarray
     excluded: tuple[str, ...]
     joint_finger: dict
+    finger_geom_ids: tuple[int, ...] = ()
+    finger_geom_names: tuple[str, ...] = ()
+    finger_geom_finger: tuple[int, ...] = ()
+    finger_geom_radius: np.ndarray = field(default_factory=lambda: np.zeros(0))
+    finger_pairs: tuple[tuple[int, int], ...] = ()
+    unpaired: tuple[str, ...] = ()
 
 
 @contextmanager
@@ -481,25 +504,43 @@ def _hand_geometry(urdf: str, tip_frames: tuple[str, ...], name: str, package_di
     pin.forwardKinematics(model, data, hand.neutral())
     bases = np.array([data.oMi[f.joint_ids[0]].translation for f in hand.fingers])
     ids, gnames, fingers, radii, excluded = [], [], [], [], []
+    f_ids, f_names, f_fingers, f_radii, unpaired = [], [], [], [], []
     for k, g in enumerate(gm.geometryObjects):
+        # finger clearance: every geometry on a finger joint, the fingertip zone included (a tip
+        # touching another finger is a collision); palm/base geometry belongs to no finger
+        own = joint_finger.get(g.parentJoint)
+        if own is None:
+            unpaired.append(g.name)
+        else:
+            f_ids.append(k)
+            f_names.append(g.name)
+            f_fingers.append(own)
+            f_radii.append(_origin_radius(g.geometry))
+        # link clearance: the fingertip zone touches the object by design, so it is left out
         on_tip = g.parentFrame in tip_ids or model.frames[g.parentFrame].name in tip_names
         if (exclude is None and on_tip) or (exclude is not None and g.name in exclude):
             excluded.append(g.name)
             continue
-        finger = joint_finger.get(g.parentJoint)
+        finger = own
         if finger is None and g.parentJoint == 0:
             finger = int(np.argmin(np.linalg.norm(bases - g.placement.translation, axis=1))) + 1
-        geom = g.geometry
-        geom.computeLocalAABB()
-        corners = np.array([[x, y, z] for x in (geom.aabb_local.min_[0], geom.aabb_local.max_[0])
-                            for y in (geom.aabb_local.min_[1], geom.aabb_local.max_[1])
-                            for z in (geom.aabb_local.min_[2], geom.aabb_local.max_[2])])
         ids.append(k)
         gnames.append(g.name)
         fingers.append(finger)
-        radii.append(float(np.max(np.linalg.norm(corners, axis=1))))
+        radii.append(_origin_radius(g.geometry))
+    pairs = tuple((a, b) for a in range(len(f_ids)) for b in range(a + 1, len(f_ids)) if f_fingers[a] != f_fingers[b])
     return _HandGeometry(hand, gm, tuple(ids), tuple(gnames), tuple(fingers), np.array(radii), tuple(excluded),
-                         joint_finger)
+                         joint_finger, tuple(f_ids), tuple(f_names), tuple(f_fingers), np.array(f_radii), pairs,
+                         tuple(unpaired))
+
+
+def _origin_radius(geom) -> float:
+    """Radius of the geometry's local AABB about its own origin (bounds how far a point of it moves)."""
+    geom.computeLocalAABB()
+    corners = np.array([[x, y, z] for x in (geom.aabb_local.min_[0], geom.aabb_local.max_[0])
+                        for y in (geom.aabb_local.min_[1], geom.aabb_local.max_[1])
+                        for z in (geom.aabb_local.min_[2], geom.aabb_local.max_[2])])
+    return float(np.max(np.linalg.norm(corners, axis=1)))
 
 
 # ------------------------------------------------------------------ kinematics pass
@@ -510,9 +551,11 @@ class _Kinematics:
     sigma: np.ndarray              # (T, F)
     geom_R: np.ndarray             # (T, G, 3, 3)  geometry in the object frame
     geom_t: np.ndarray             # (T, G, 3)
+    finger_R: np.ndarray | None = None   # (T, Gf, 3, 3)  finger geometry in the palm frame
+    finger_t: np.ndarray | None = None   # (T, Gf, 3)
 
 
-def _kinematics(plan, hg: _HandGeometry, with_geometry: bool) -> _Kinematics:
+def _kinematics(plan, hg: _HandGeometry, with_geometry: bool, with_fingers: bool = False) -> _Kinematics:
     import pinocchio as pin
 
     hand = hg.hand
@@ -523,8 +566,11 @@ def _kinematics(plan, hg: _HandGeometry, with_geometry: bool) -> _Kinematics:
     R_po, p_po = plan.object_rotation, plan.object_position
     tips = np.empty((T, F, 3))
     jacs = [np.empty((T, 3, f.n_joints)) for f in hand.fingers]
-    gR = np.empty((T, G, 3, 3))
-    gt = np.empty((T, G, 3))
+    # one placement update per sample serves both clearance checks: read each geometry once, palm frame
+    used = sorted(set(hg.geom_ids if with_geometry else ()) | set(hg.finger_geom_ids if with_fingers else ()))
+    col = {gid: c for c, gid in enumerate(used)}
+    PR = np.empty((T, len(used), 3, 3))
+    Pt = np.empty((T, len(used), 3))
     LWA = pin.ReferenceFrame.LOCAL_WORLD_ALIGNED
     fids = [f.frame_id for f in hand.fingers]
     idx_v = [f.idx_v for f in hand.fingers]
@@ -535,19 +581,26 @@ def _kinematics(plan, hg: _HandGeometry, with_geometry: bool) -> _Kinematics:
         for i, fid in enumerate(fids):
             tips[k, i] = data.oMf[fid].translation
             jacs[i][k] = pin.getFrameJacobian(model, data, fid, LWA)[:3, idx_v[i]]
-        if with_geometry:
+        if used:
             pin.updateGeometryPlacements(model, data, hg.geom_model, gdata)
-            for j, gid in enumerate(hg.geom_ids):
+            for c, gid in enumerate(used):
                 M = gdata.oMg[gid]
-                gR[k, j] = M.rotation
-                gt[k, j] = M.translation
+                PR[k, c] = M.rotation
+                Pt[k, c] = M.translation
     tips_obj = np.einsum("tji,tfj->tfi", R_po, tips - p_po[:, None, :])
     sigma = np.column_stack([np.linalg.svd(J, compute_uv=False)[:, -1] for J in jacs])
     if with_geometry:
         # geometry placements in the object frame: R_o^T R_g, R_o^T (t_g - p_o)
-        gR = np.einsum("tji,tgjk->tgik", R_po, gR)
-        gt = np.einsum("tji,tgj->tgi", R_po, gt - p_po[:, None, :])
-    return _Kinematics(tips, tips_obj, sigma, gR, gt)
+        lc = [col[gid] for gid in hg.geom_ids]
+        gR = np.einsum("tji,tgjk->tgik", R_po, PR[:, lc])
+        gt = np.einsum("tji,tgj->tgi", R_po, Pt[:, lc] - p_po[:, None, :])
+    else:
+        gR, gt = np.empty((T, G, 3, 3)), np.empty((T, G, 3))
+    fR = ft = None
+    if with_fingers:
+        fc = [col[gid] for gid in hg.finger_geom_ids]
+        fR, ft = PR[:, fc], Pt[:, fc]
+    return _Kinematics(tips, tips_obj, sigma, gR, gt, fR, ft)
 
 
 # ------------------------------------------------------------- projection / distance
@@ -805,6 +858,7 @@ def check_plan(
     free_tip_threshold: float | None = None,
     quadrant_threshold: float | None = None,
     clearance_threshold: float | None = None,
+    finger_clearance_threshold: float | None = None,
     force_closure_threshold: float | None = None,
     quadrants: str | QuadrantPolicy | Callable | None = "auto",
     mesh_resolution: tuple[int, int] = DEFAULT_MESH_RESOLUTION,
@@ -836,6 +890,9 @@ def check_plan(
     free_tip_threshold, quadrant_threshold, clearance_threshold : float
         Lowest acceptable free-fingertip signed distance, quadrant margin and link
         clearance, length [0 each].
+    finger_clearance_threshold : float
+        Lowest acceptable distance between the collision geometries of two different
+        fingers, length [0: no finger-finger penetration].
     force_closure_threshold : float
         Lowest acceptable Ferrari-Canny quality [1e-6: keeps "strictly inside" away
         from qhull round-off, ~1e-13 on these hulls].
@@ -850,7 +907,9 @@ def check_plan(
         Edges of the inscribed linearised friction cones.
     exclude_geometries : sequence of str, optional
         Collision geometries left out of link clearance.  Default: those attached to
-        a fingertip frame (the tip touches the object by design).
+        a fingertip frame (the tip touches the object by design).  Finger clearance
+        is not affected: it pairs every geometry on a finger joint, fingertip
+        geometry included (a tip touching another finger is a collision).
     checks : sequence of str, optional
         Run only these checks (names from :data:`CHECK_NAMES`); the others are
         reported as not applicable.
@@ -870,10 +929,12 @@ def check_plan(
     given = {"friction": friction, "sigma_min_threshold": sigma_min_threshold,
              "joint_margin_threshold": joint_margin_threshold, "drift_tol": drift_tol, "surface_tol": surface_tol,
              "free_tip_threshold": free_tip_threshold, "quadrant_threshold": quadrant_threshold,
-             "clearance_threshold": clearance_threshold, "force_closure_threshold": force_closure_threshold}
+             "clearance_threshold": clearance_threshold, "finger_clearance_threshold": finger_clearance_threshold,
+             "force_closure_threshold": force_closure_threshold}
     opts, from_plan = _resolve_options(plan, given)
     (friction, sigma_min_threshold, joint_margin_threshold, drift_tol, surface_tol, free_tip_threshold,
-     quadrant_threshold, clearance_threshold, force_closure_threshold) = (opts[k] for k in given)
+     quadrant_threshold, clearance_threshold, finger_clearance_threshold,
+     force_closure_threshold) = (opts[k] for k in given)
     friction = _num(friction, "friction coefficient", min_value=0.0)
     sigma_min_threshold = _num(sigma_min_threshold, "sigma_min threshold", min_value=0.0)
     joint_margin_threshold = _num(joint_margin_threshold, "joint margin threshold")
@@ -882,6 +943,7 @@ def check_plan(
     free_tip_threshold = _num(free_tip_threshold, "free fingertip threshold")
     quadrant_threshold = _num(quadrant_threshold, "quadrant threshold")
     clearance_threshold = _num(clearance_threshold, "clearance threshold")
+    finger_clearance_threshold = _num(finger_clearance_threshold, "finger clearance threshold")
     force_closure_threshold = _num(force_closure_threshold, "force closure threshold")
     try:
         n_u, n_v = (int(x) for x in mesh_resolution)
@@ -910,7 +972,7 @@ def check_plan(
     hand = hg.hand
     _validate_plan(plan, hand)
     need_geom = "link_clearance" in wanted
-    kin = _kinematics(plan, hg, need_geom)
+    kin = _kinematics(plan, hg, need_geom, "finger_clearance" in wanted)
     timings["kinematics"] = time.perf_counter() - t0
 
     T, F = plan.n_samples, plan.n_fingers
@@ -1028,6 +1090,12 @@ def check_plan(
         results["link_clearance"] = _link_clearance(kin, hg, hull, times, F, clearance_threshold)
         timings["link_clearance"] = time.perf_counter() - t0
 
+    # ---- finger clearance
+    if "finger_clearance" in wanted:
+        t0 = time.perf_counter()
+        results["finger_clearance"] = _finger_clearance(kin, hg, times, finger_clearance_threshold)
+        timings["finger_clearance"] = time.perf_counter() - t0
+
     # ---- force closure
     if "force_closure" in wanted:
         t0 = time.perf_counter()
@@ -1041,6 +1109,7 @@ def check_plan(
              "sigma_min": ("length/rad", ">=", sigma_min_threshold),
              "joint_limits": ("rad", ">=", joint_margin_threshold),
              "link_clearance": ("length", ">=", clearance_threshold),
+             "finger_clearance": ("length", ">=", finger_clearance_threshold),
              "force_closure": ("1", ">=", force_closure_threshold)}
     ordered = []
     for name in CHECK_NAMES:
@@ -1054,8 +1123,8 @@ def check_plan(
         "friction": friction, "sigma_min_threshold": sigma_min_threshold,
         "joint_margin_threshold": joint_margin_threshold, "drift_tol": drift_tol, "surface_tol": surface_tol,
         "free_tip_threshold": free_tip_threshold, "quadrant_threshold": quadrant_threshold,
-        "clearance_threshold": clearance_threshold, "force_closure_threshold": force_closure_threshold,
-        "quadrants": policy_name, "mesh_resolution": [n_u, n_v], "cone_edges": cone_edges,
+        "clearance_threshold": clearance_threshold, "finger_clearance_threshold": finger_clearance_threshold,
+        "force_closure_threshold": force_closure_threshold, "quadrants": policy_name, "mesh_resolution": [n_u, n_v], "cone_edges": cone_edges,
         "excluded_geometries": list(hg.excluded), "tip_radius": rho, "from_plan": from_plan,
     }
     return CheckReport(tuple(ordered), params, timings, T)
@@ -1109,6 +1178,74 @@ def _link_clearance(kin: _Kinematics, hg: _HandGeometry, hull: _ObjectHull, time
              "max_half_step": half_step, "excluded_geometries": list(hg.excluded),
              "n_queries": int(T * G)}
     return CheckResult("link_clearance", bool(w >= threshold), w, float(times[k]), finger, threshold, ">=", "length",
+                       detail, True, extra, int(k))
+
+
+def _finger_clearance(kin: _Kinematics, hg: _HandGeometry, times, threshold: float) -> CheckResult:
+    """coal distance (signed: EPA depth when penetrating) of every pair of geometries on different fingers.
+
+    Every pair at every sample: the check is cheap (below a microsecond per query, ~0.1 s
+    for the 977-sample default plan with 150 pairs), so there is no broad phase to get
+    wrong.  The placements are those of the kinematics pass (palm frame: a distance
+    between two hand geometries does not depend on the object).
+    """
+    import coal
+
+    pairs = hg.finger_pairs
+    name = "finger_clearance"
+    if not pairs:
+        why = ("the URDF has no collision geometry on two different fingers"
+               + (f" (geometry on no finger: {', '.join(hg.unpaired)})" if hg.unpaired else ""))
+        return CheckResult(name, True, None, None, None, threshold, ">=", "length", why, False,
+                           {"n_pairs": 0, "unpaired_geometries": list(hg.unpaired)})
+    T, Gf = kin.finger_t.shape[:2]
+    objs = hg.geom_model.geometryObjects
+    geoms = [objs[gid].geometry for gid in hg.finger_geom_ids]
+    fns = [coal.ComputeDistance(geoms[a], geoms[b]) for a, b in pairs]
+    req = coal.DistanceRequest()
+    req.gjk_tolerance = _FINGER_COAL_TOLERANCE
+    req.epa_tolerance = _FINGER_COAL_TOLERANCE
+    res = coal.DistanceResult()
+    dist = np.empty((T, len(pairs)))
+    for k in range(T):
+        M = [coal.Transform3s(kin.finger_R[k, j], kin.finger_t[k, j]) for j in range(Gf)]
+        row = dist[k]
+        for p, ((a, b), fn) in enumerate(zip(pairs, fns)):
+            res.clear()
+            row[p] = fn(M[a], M[b], req, res)
+    k, p = np.unravel_index(int(np.argmin(dist)), dist.shape)
+    w = float(dist[k, p])
+    a, b = pairs[p]
+    if hg.finger_geom_finger[a] > hg.finger_geom_finger[b]:
+        a, b = b, a
+    fa, fb = hg.finger_geom_finger[a], hg.finger_geom_finger[b]
+    na, nb = hg.finger_geom_names[a], hg.finger_geom_names[b]
+    # between samples: a point of geometry g moves at most |dt_g| + angle_g * r_g (palm frame) from
+    # one sample to the next, so a pair's distance can dip below the nearer sample's value by at
+    # most half the sum of the two steps along a constant-velocity motion (reported, not added).
+    if T > 1:
+        step = (np.linalg.norm(np.diff(kin.finger_t, axis=0), axis=2)
+                + _rotation_angles(np.einsum("tgji,tgjk->tgik", kin.finger_R[:-1], kin.finger_R[1:]))
+                * hg.finger_geom_radius)
+        ia, ib = np.array(pairs).T
+        half_step = float((step[:, ia] + step[:, ib]).max()) / 2
+    else:
+        half_step = 0.0
+    fingers = sorted(set(hg.finger_geom_finger))
+    per_pair: dict[str, float] = {}
+    for i in fingers:
+        for j in fingers:
+            if i < j:
+                cols = [c for c, (x, y) in enumerate(pairs) if {hg.finger_geom_finger[x], hg.finger_geom_finger[y]} == {i, j}]
+                per_pair[f"{i}-{j}"] = float(dist[:, cols].min())
+    per_finger = {str(i): min(v for key, v in per_pair.items() if str(i) in key.split("-")) for i in fingers}
+    state = "overlap by" if w < 0 else "are apart by"
+    detail = (f"{na} (finger {fa}) and {nb} (finger {fb}) {state} {abs(w):.4g} (coal, {len(pairs)} geometry pairs "
+              f"on different fingers; between samples up to {half_step:.2g} lower)")
+    extra = {"fingers": [int(fa), int(fb)], "geometries": [na, nb], "per_finger": per_finger,
+             "per_finger_pair": per_pair, "max_half_step": half_step, "n_pairs": len(pairs),
+             "n_queries": int(T * len(pairs)), "unpaired_geometries": list(hg.unpaired)}
+    return CheckResult(name, bool(w >= threshold), w, float(times[k]), int(fa), threshold, ">=", "length",
                        detail, True, extra, int(k))
 
 

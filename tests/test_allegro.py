@@ -45,7 +45,7 @@ def test_example_writes_a_plan_that_stratopt_check_passes(tmp_path):
     r = subprocess.run([sys.executable, "examples/allegro_reorient.py", "--out", str(tmp_path)], capture_output=True,
                        text=True, cwd=ROOT, timeout=600, check=False)
     assert r.returncode == 0, r.stdout[-3000:] + r.stderr[-3000:]
-    assert "all 7 applicable checks pass" in r.stdout
+    assert "all 8 applicable checks pass" in r.stdout
     plan = Plan.load(tmp_path / "plan.json")
     assert plan.hand_name == "allegro_right" and plan.tip_radius == pytest.approx(0.012)
     assert plan.task["check_options"] == ALLEGRO_CHECK_OPTIONS

@@ -37,7 +37,7 @@ def test_all_pass_exit_0(capsys, plans):
     code, out, err = run(capsys, plans["clear"])
     assert code == 0 and err == ""
     lines = out.strip().splitlines()
-    assert lines[-1].startswith("all 8 applicable checks pass")
+    assert lines[-1].startswith("all 9 applicable checks pass")
     header = next(line for line in lines if line.startswith("check "))
     for col in ("worst", "at t [s]", "finger", "threshold", "result"):
         assert col in header
@@ -65,6 +65,14 @@ def test_sigma_min_and_only_flags(capsys, plans):
     code, out, _ = run(capsys, plans["clear"], "--sigma-min", "0.3", "--only", "sigma_min,joint_limits")
     assert code == 1 and out.strip().splitlines()[-1] == "FAILED: sigma_min"
     assert "N/A" in next(line for line in out.splitlines() if line.startswith("link_clearance "))
+
+
+def test_finger_clearance_flag(capsys, plans):
+    code, out, _ = run(capsys, plans["clear"], "--finger-clearance", "2", "--only", "finger_clearance")
+    assert code == 1 and out.strip().splitlines()[-1] == "FAILED: finger_clearance"
+    row = next(line for line in out.splitlines() if line.startswith("finger_clearance "))
+    assert ">= 2" in row and row.rstrip().endswith("FAIL")
+    assert "finger_clearance: finger1_link3_1 (finger 1) and finger3_link3_1 (finger 3) are apart by" in out
 
 
 def test_json(capsys, plans):
@@ -124,6 +132,7 @@ def _mutated(path, **changes):
     (["--friction", "-0.1"], ("--friction", ">= 0")),
     (["--friction", "abc"], ("--friction", "'abc'")),
     (["--sigma-min", "inf"], ("--sigma-min", "finite")),
+    (["--finger-clearance", "nan"], ("--finger-clearance", "finite")),
     (["--drift-tol", "0"], ("--drift-tol", "> 0")),
     (["--only", "drift"], ("unknown check", "contact_drift")),
     (["--quadrants", "diag"], ("--quadrants", "auto")),

@@ -360,6 +360,241 @@ def test_tip_geometry_excluded_and_exclusion_is_a_parameter():
         check_plan(plan, exclude_geometries=["nope"], checks=["link_clearance"])
 
 
+# ------------------------------------------------------------------------- finger clearance
+@functools.cache
+def default_paper_plan() -> Plan:
+    """The default task of the paper's hand (30 deg about [1, 1, 1], fitted stratified, 977 samples)."""
+    from stratopt.manipulation import plan_reorientation
+
+    return plan_reorientation("fitted-stratified", check=False)
+
+
+@functools.cache
+def allegro_plan() -> Plan:
+    from stratopt.manipulation.allegro import plan_allegro_reorientation
+
+    return plan_allegro_reorientation(angle_deg=10.0)
+
+
+def _finger_geometry(plan: Plan):
+    """A second model of the plan's hand, independent of Hand and of the checks: the finger of a
+    geometry is the root joint (child of the universe) of its parent joint's chain, and the root
+    joints are numbered by the fingertip frames."""
+    model = pin.buildModelFromXML(plan.hand_urdf)
+    gm = pin.buildGeomFromUrdfString(model, plan.hand_urdf, pin.GeometryType.COLLISION,
+                                     package_dirs=list(plan.package_dirs))
+
+    def root(j):
+        while j and model.parents[j] != 0:
+            j = model.parents[j]
+        return j
+
+    finger_of_root = {root(model.frames[model.getFrameId(f)].parentJoint): i + 1
+                      for i, f in enumerate(plan.fingertip_frames)}
+    finger = [finger_of_root.get(root(g.parentJoint)) if g.parentJoint else None for g in gm.geometryObjects]
+    pairs = [(a, b) for a in range(gm.ngeoms) for b in range(a + 1, gm.ngeoms)
+             if finger[a] and finger[b] and finger[a] != finger[b]]
+    return model, gm, finger, pairs
+
+
+def _coal_distances(plan: Plan, samples) -> tuple[np.ndarray, list, list]:
+    """(len(samples), pairs) coal.distance of every finger-finger pair, placements from Pinocchio, GJK/EPA at 1e-12."""
+    import coal
+
+    model, gm, finger, pairs = _finger_geometry(plan)
+    data, gd = model.createData(), pin.GeometryData(gm)
+    req, res = coal.DistanceRequest(), coal.DistanceResult()
+    req.gjk_tolerance = req.epa_tolerance = 1e-12
+    out = np.empty((len(samples), len(pairs)))
+    for r, k in enumerate(samples):
+        pin.forwardKinematics(model, data, plan.q[k])
+        pin.updateGeometryPlacements(model, data, gm, gd)
+        M = [coal.Transform3s(gd.oMg[g].rotation, gd.oMg[g].translation) for g in range(gm.ngeoms)]
+        for p, (a, b) in enumerate(pairs):
+            res.clear()
+            out[r, p] = coal.distance(gm.geometryObjects[a].geometry, M[a], gm.geometryObjects[b].geometry, M[b],
+                                      req, res)
+    names = [(gm.geometryObjects[a].name, gm.geometryObjects[b].name) for a, b in pairs]
+    return out, names, [(finger[a], finger[b]) for a, b in pairs]
+
+
+def _assert_worst_is_the_independent_minimum(plan: Plan, r) -> None:
+    """The reported worst is the minimum over every sample and pair of the second computation, and
+    the reported sample and pair attain it.  Tolerance 1e-8: the check's GJK tolerance 1e-9 is
+    relative (measured: up to 2e-9 on distances below 2.1) against 1e-12 here."""
+    D, names, fingers = _coal_distances(plan, range(plan.n_samples))
+    assert abs(r.worst - D.min()) <= 1e-8, (r.worst, D.min())
+    p = names.index(tuple(r.extra["geometries"])) if tuple(r.extra["geometries"]) in names else \
+        names.index(tuple(reversed(r.extra["geometries"])))
+    assert abs(D[r.sample, p] - D.min()) <= 1e-8
+    assert sorted(fingers[p]) == r.extra["fingers"] and r.finger == min(fingers[p])
+    assert r.time == plan.times[r.sample]
+    assert r.extra["n_pairs"] == len(names) and r.extra["n_queries"] == plan.n_samples * len(names)
+
+
+def _cylinder(plan: Plan, q, name):
+    """(rotation, centre, radius, half length) of a collision cylinder at q, from Pinocchio."""
+    model, gm, _, _ = _finger_geometry(plan)
+    data, gd = model.createData(), pin.GeometryData(gm)
+    pin.forwardKinematics(model, data, q)
+    pin.updateGeometryPlacements(model, data, gm, gd)
+    i = gm.getGeometryId(name)
+    g = gm.geometryObjects[i].geometry
+    return gd.oMg[i].rotation.copy(), gd.oMg[i].translation.copy(), g.radius, g.halfLength
+
+
+def _cylinder_distance_qp(A, B) -> float:
+    """Distance between two solid cylinders without coal: min |x - y| over x in A, y in B, a convex
+    problem solved by SLSQP (a local minimum is the global one)."""
+    from scipy.optimize import minimize
+
+    def inside(C, sl):
+        R, c, rad, h = C
+
+        def g(z):
+            x = R.T @ (z[sl] - c)
+            return np.array([rad**2 - x[0] ** 2 - x[1] ** 2, h - x[2], h + x[2]])
+        return {"type": "ineq", "fun": g}
+
+    z0 = np.r_[A[1], B[1]]
+    sol = minimize(lambda z: np.sum((z[:3] - z[3:]) ** 2), z0, method="SLSQP",
+                   constraints=[inside(A, slice(0, 3)), inside(B, slice(3, 6))], options={"ftol": 1e-16, "maxiter": 500})
+    assert sol.success and min(c["fun"](sol.x).min() for c in
+                               (inside(A, slice(0, 3)), inside(B, slice(3, 6)))) > -1e-12
+    return float(np.sqrt(sol.fun))
+
+
+def _axis_distance(A, B) -> tuple[float, float, float]:
+    """Closest points of the two cylinders' axis segments: (distance, s, t), s and t in [0, 1] along each."""
+    from scipy.optimize import minimize
+
+    def ends(C):
+        R, c, _, h = C
+        return c - h * R[:, 2], c + h * R[:, 2]
+
+    (a0, a1), (b0, b1) = ends(A), ends(B)
+    f = lambda st: np.sum((a0 + st[0] * (a1 - a0) - b0 - st[1] * (b1 - b0)) ** 2)
+    sol = minimize(f, [0.5, 0.5], bounds=[(0, 1), (0, 1)], method="L-BFGS-B", options={"ftol": 1e-20, "gtol": 1e-14})
+    return float(np.sqrt(f(sol.x))), float(sol.x[0]), float(sol.x[1])
+
+
+def test_default_paper_plan_fingers_stay_apart():
+    """The default task: the closest two fingers are 3 and 4, their distal cylinders 1.4033 apart.
+    Second ways: coal on every pair and sample of an independently built model, and the
+    cylinder-cylinder distance as a convex QP (no coal)."""
+    plan = default_paper_plan()
+    assert plan.n_samples == 977
+    rep = check_plan(plan, checks=["finger_clearance"])
+    r = rep["finger_clearance"]
+    assert rep.passed and r.applicable and r.comparison == ">=" and r.threshold == 0.0 and r.unit == "length"
+    assert r.extra["fingers"] == [3, 4] and r.extra["geometries"] == ["finger3_link3_1", "finger4_link3_1"]
+    assert round(r.worst, 4) == 1.4033  # the value quoted in docs/reorientation.md and docs/allegro.md
+    assert "finger3_link3_1 (finger 3) and finger4_link3_1 (finger 4) are apart by 1.403" in r.detail
+    assert r.extra["unpaired_geometries"] == ["palm_0", "palm_1", "palm_2", "palm_3"]  # palm mounts: no finger
+    _assert_worst_is_the_independent_minimum(plan, r)
+    A = _cylinder(plan, plan.q[r.sample], "finger3_link3_1")
+    B = _cylinder(plan, plan.q[r.sample], "finger4_link3_1")
+    assert abs(_cylinder_distance_qp(A, B) - r.worst) <= 1e-8  # the check's relative GJK tolerance 1e-9
+    assert r.extra["per_finger_pair"]["3-4"] == r.worst and min(r.extra["per_finger"].values()) == r.worst
+
+
+def test_allegro_plan_fingers_stay_apart_with_the_fingertip_spheres_paired():
+    """The Allegro plan (10 deg): middle and ring distal boxes 4.23 mm apart.  The fingertip spheres,
+    left out of link clearance (they touch the object by design), are paired here: 5 geometries per
+    finger, 6 finger pairs, 150 geometry pairs; only the palm is unpaired."""
+    plan = allegro_plan()
+    rep = check_plan(plan)
+    r = rep["finger_clearance"]
+    assert rep.passed and r.passed, rep.table()
+    assert r.extra["fingers"] == [2, 3] and r.extra["geometries"] == ["link_7.0_0", "link_11.0_0"]
+    assert round(r.worst * 1e3, 2) == 4.23
+    tips = [f"{f}_0" for f in plan.fingertip_frames]
+    assert sorted(rep.parameters["excluded_geometries"]) == sorted(tips)  # from link clearance only
+    assert r.extra["n_pairs"] == 150 and r.extra["unpaired_geometries"] == ["palm_link_0"]
+    _assert_worst_is_the_independent_minimum(plan, r)
+
+
+def test_finger_pushed_into_another_finger_fails_with_the_pair_named():
+    """Finger 1 of the valid plan, lifted at sample 75, is moved by IK so that its distal cylinder
+    crosses finger 2's distal cylinder.  Second ways: coal from Pinocchio placements at that sample,
+    and the closed form of two crossing cylinders, depth r1 + r2 - (distance of the axes), valid
+    because the axes' closest points lie inside both segments, farther from the ends than the depth."""
+    plan = clear_plan()
+    k = K_LIFTED
+    hand = plan.hand()
+    data = hand.model.createData()
+    pin.forwardKinematics(hand.model, data, plan.q[k])
+    elbow2 = data.oMi[hand.model.getJointId("finger2_joint3")].translation
+    tip2 = hand.fingertip_positions(plan.q[k])[1]
+    target = elbow2 + 0.7 * (tip2 - elbow2)  # on finger 2's distal link, inside its collision cylinder
+    q1 = hand.solve_finger_ik(1, target, plan.q[k])  # finger 1's tip there (its tip zone has no geometry)
+    pin.forwardKinematics(hand.model, data, q1)
+    d1 = hand.fingertip_positions(q1)[0] - data.oMi[hand.model.getJointId("finger1_joint3")].translation
+    q2 = hand.solve_finger_ik(1, target + 0.12 * d1 / np.linalg.norm(d1), q1)  # push it 0.12 further along itself
+    np.testing.assert_array_equal(np.delete(q2, hand.finger(1).idx_q), np.delete(plan.q[k], hand.finger(1).idx_q))
+    bad = with_q(plan, k, q2)
+    rep = check_plan(bad)
+    r = rep["finger_clearance"]
+    assert "finger_clearance" in rep.failed and not r.passed and r.worst < 0
+    assert r.sample == k and r.time == plan.times[k] and r.finger == 1 and r.extra["fingers"] == [1, 2]
+    assert r.extra["geometries"] == ["finger1_link3_1", "finger2_link3_1"]
+    assert r.detail.startswith("finger1_link3_1 (finger 1) and finger2_link3_1 (finger 2) overlap by")
+    D, names, _ = _coal_distances(bad, [k])
+    assert abs(D[0, names.index(("finger1_link3_1", "finger2_link3_1"))] - r.worst) <= 1e-9
+    assert abs(D.min() - r.worst) <= 1e-9
+    A, B = _cylinder(bad, q2, "finger1_link3_1"), _cylinder(bad, q2, "finger2_link3_1")
+    d, s, t = _axis_distance(A, B)
+    depth = A[2] + B[2] - d
+    assert depth > 0.005  # the axes are closer than the sum of the radii: the cylinders overlap
+    assert min(s, 1 - s) * 2 * A[3] > depth and min(t, 1 - t) * 2 * B[3] > depth
+    assert abs(r.worst + depth) <= 1e-9  # EPA at the check's tolerance 1e-9
+
+
+def test_fingertip_spheres_touching_fail_finger_clearance():
+    """The Allegro index fingertip moved to 20 mm from the thumb's fingertip (centre to centre): the
+    two 12 mm fingertip spheres, which link clearance leaves out, overlap by exactly 4 mm."""
+    plan = allegro_plan()
+    hand = plan.hand()
+    k = 40
+    tips = hand.fingertip_positions(plan.q[k])
+    u = (tips[0] - tips[3]) / np.linalg.norm(tips[0] - tips[3])
+    q = hand.solve_finger_ik(1, tips[3] + 0.02 * u, plan.q[k])
+    bad = with_q(plan, k, q)
+    r = check_plan(bad, checks=["finger_clearance"])["finger_clearance"]
+    assert not r.passed and r.sample == k and r.extra["fingers"] == [1, 4]
+    assert r.extra["geometries"] == ["link_3.0_tip_0", "link_15.0_tip_0"]
+    new = hand.fingertip_positions(q)
+    rho = plan.tip_radius
+    assert abs(r.worst - (np.linalg.norm(new[0] - new[3]) - 2 * rho)) <= 1e-12  # sphere-sphere, closed form
+    assert abs(r.worst + 0.004) <= 1e-11  # IK converges to 1e-12
+
+
+def test_finger_clearance_not_applicable_without_collision_geometry():
+    import re
+
+    plan = clear_plan()
+    bare = plan.with_(hand_urdf=re.sub(r"<collision>.*?</collision>", "", plan.hand_urdf, flags=re.DOTALL))
+    rep = check_plan(bare)
+    r = rep["finger_clearance"]
+    assert r.status == "N/A" and r.passed and not r.applicable and r.worst is None
+    assert "no collision geometry on two different fingers" in r.detail
+    assert rep.passed and rep.table().splitlines()[-1].startswith("all 8 applicable checks pass")
+
+
+def test_finger_clearance_threshold_from_the_caller_or_the_plan():
+    plan = clear_plan()
+    ref = clear_report()["finger_clearance"]
+    assert ref.passed and ref.extra["fingers"] == [1, 3]
+    r = check_plan(plan, finger_clearance_threshold=2.0, checks=["finger_clearance"])
+    assert r.failed == ("finger_clearance",) and r.worst("finger_clearance") == ref.worst
+    task = {**plan.task, "check_options": {"finger_clearance_threshold": 2.0}}
+    r = check_plan(plan.with_(task=task), checks=["finger_clearance"])
+    assert r.failed == ("finger_clearance",) and r.parameters["from_plan"] == ["finger_clearance_threshold"]
+    assert check_plan(plan.with_(task=task), finger_clearance_threshold=0.0, checks=["finger_clearance"]).passed
+    with pytest.raises(InvalidInputError, match="finger clearance threshold must be finite"):
+        check_plan(plan, finger_clearance_threshold=float("nan"))
+
+
 # --------------------------------------------------------------------------- force closure
 def test_initial_contact_normals_have_z_component_0199():
     """At the x = +-y, z = 0 contacts (u = 0) the outward normal of eq. (1) points *down*,

@@ -35,7 +35,8 @@ def add_parser(sub) -> None:
     """Register ``stratopt check``."""
     p = sub.add_parser(
         "check",
-        help="check a plan: contact drift, free tips, quadrants, sigma_min, joint limits, link clearance, force closure",
+        help="check a plan: contact drift, free tips, quadrants, sigma_min, joint limits, link clearance, "
+        "finger clearance, force closure",
         description=__doc__.splitlines()[0],
     )
     p.add_argument("plan", metavar="PLAN", help="plan JSON file (schema stratopt.plan/1)")
@@ -50,6 +51,9 @@ def add_parser(sub) -> None:
     p.add_argument("--clearance", metavar="X", type=_number("--clearance"), default=None,
                    help="lowest acceptable link-to-object clearance [length] (default: the plan's, else 0: "
                    "no penetration)")
+    p.add_argument("--finger-clearance", metavar="X", type=_number("--finger-clearance"), default=None,
+                   help="lowest acceptable distance between two different fingers' collision geometry [length] "
+                   "(default: the plan's, else 0: no finger-finger penetration)")
     p.add_argument("--drift-tol", metavar="X", type=_number("--drift-tol", positive=True), default=None,
                    help="largest acceptable contact drift and distance from the surface [length] (default: the "
                    "plan's, else 1e-6)")
@@ -96,6 +100,7 @@ def run(args: argparse.Namespace) -> int:
         sigma_min_threshold=args.sigma_min,
         joint_margin_threshold=args.joint_margin,
         clearance_threshold=args.clearance,
+        finger_clearance_threshold=args.finger_clearance,
         drift_tol=args.drift_tol,
         surface_tol=args.drift_tol,
         quadrants=args.quadrants,
