@@ -54,3 +54,24 @@ def test_demo_end_to_end(tmp_path):
     opt = Plan.load(out / "opt.json")
     assert opt.solver["start"] == "warm" and opt.solver["success"]
     assert "summary" in r.stdout and "total wall time" in r.stdout
+
+
+def test_optimize_chosen_contacts_example(tmp_path):
+    r = run("examples/optimize_chosen_contacts.py", "--out", str(tmp_path), "--angle", "6", "--max-segment", "3")
+    assert r.returncode == 0, r.stdout + r.stderr
+    plan, opt = Plan.load(tmp_path / "plan.json"), Plan.load(tmp_path / "optimized.json")
+    assert plan.method == "fitted-stratified" and opt.method == "optimized"
+    assert opt.solver["success"] and opt.meta["checks"]["passed"]
+    chosen = opt.meta["optimize"]["chosen_contacts"]
+    assert len(chosen) == 4  # 2 subsegments x 4 fingers, the final grasp kept
+    moved = [np.abs(np.subtract(c["uv"], c["uv_plan"])).max() for c in chosen]
+    assert max(moved) > 1e-3  # the optimiser did move the targets
+    assert (tmp_path / "chosen_contacts.png").read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+
+
+def test_optimize_chosen_contacts_example_bad_input(tmp_path):
+    out = tmp_path / "out"
+    r = run("examples/optimize_chosen_contacts.py", "--out", str(out), "--angle", "6", "--knots", "0")
+    assert r.returncode == 2
+    assert r.stderr.strip().count("\n") == 0 and "knots" in r.stderr
+    assert not out.exists()  # nothing written
