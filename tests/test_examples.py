@@ -15,7 +15,7 @@ ROOT = Path(__file__).resolve().parents[1]
 
 
 def run(*args: str, timeout: float = 600) -> subprocess.CompletedProcess:
-    return subprocess.run([sys.executable, *args], capture_output=True, text=True, cwd=ROOT, timeout=timeout)
+    return subprocess.run([sys.executable, *args], capture_output=True, text=True, cwd=ROOT, timeout=timeout, check=False)
 
 
 def test_reorient_egg_example(tmp_path, paper_hand):
@@ -46,7 +46,7 @@ def test_demo_end_to_end(tmp_path):
     """The README's main job: plan, check, optimise, figures and the replay page."""
     out = tmp_path / "demo"
     r = subprocess.run([sys.executable, "-m", "stratopt", "demo", "--out", str(out)], capture_output=True, text=True,
-                       cwd=ROOT, timeout=600)
+                       cwd=ROOT, timeout=600, check=False)
     assert r.returncode == 0, r.stdout[-3000:] + r.stderr[-3000:]
     for name in ("plan.json", "opt.json", "demo.html", "fig11_orientation_fitted.png", "fig12_joint_angles_finger1.png",
                  "fig08_contacts_3d.png"):

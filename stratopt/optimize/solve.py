@@ -353,7 +353,7 @@ def _build_plan(tr: Transcription, values: dict, record: dict, resample: str, lo
     """The optimised Plan (module docstring, "Output samples")."""
     from stratopt.kinematics.fitted_map import object2palm
 
-    plan, sch, hand, surface = tr.plan, tr.schedule, tr.hand, tr.surface
+    plan, sch, hand = tr.plan, tr.schedule, tr.hand
     F, K = tr.F, tr.K
     kn = sch.knots
     Q = values["Q"]
