@@ -9,44 +9,12 @@ http://127.0.0.1:PORT/static/ until Ctrl-C.  One of the two is required.  See
 from __future__ import annotations
 
 import argparse
-import math
+
+from stratopt.cli._args import count, number
 
 #: keep in step with stratopt.viz.meshcat_scene.DEFAULT_MAX_FRAMES (a test checks it);
 #: not imported here so that ``stratopt --help`` does not load meshcat and Pinocchio.
 _DEFAULT_MAX_FRAMES = 240
-
-
-def _int_at_least(low: int):
-    def parse(text: str) -> int:
-        try:
-            value = int(text)
-        except ValueError:
-            raise argparse.ArgumentTypeError(f"must be an integer >= {low}, got {text!r}") from None
-        if value < low:
-            raise argparse.ArgumentTypeError(f"must be an integer >= {low}, got {text!r}")
-        return value
-
-    return parse
-
-
-def _seconds(text: str) -> float:
-    try:
-        value = float(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"must be a number of seconds > 0, got {text!r}") from None
-    if not (math.isfinite(value) and value > 0):
-        raise argparse.ArgumentTypeError(f"must be a number of seconds > 0, got {text!r}")
-    return value
-
-
-def _port(text: str) -> int:
-    try:
-        value = int(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"must be an integer port in [1, 65535], got {text!r}") from None
-    if not 1 <= value <= 65535:
-        raise argparse.ArgumentTypeError(f"must be an integer port in [1, 65535], got {text!r}")
-    return value
 
 
 def add_parser(sub) -> None:
@@ -62,17 +30,17 @@ def add_parser(sub) -> None:
                       help="write a self-contained page that replays the plan offline (no server needed)")
     mode.add_argument("--serve", action="store_true",
                       help="serve the scene on http://127.0.0.1:PORT/static/ until Ctrl-C (loopback only)")
-    p.add_argument("--max-frames", type=_int_at_least(2), default=_DEFAULT_MAX_FRAMES, metavar="N",
+    p.add_argument("--max-frames", type=count("", 2), default=_DEFAULT_MAX_FRAMES, metavar="N",
                    help=f"at most N animation keyframes (default {_DEFAULT_MAX_FRAMES}); "
                         "contact changes are always kept")
-    p.add_argument("--playback", type=_seconds, default=None, metavar="SECONDS",
+    p.add_argument("--playback", type=number("", positive=True, kind="number of seconds"), default=None, metavar="SECONDS",
                    help="length of the animation (default: the plan's duration clipped to [8, 60] s)")
     p.add_argument("--sample", type=int, default=0, metavar="K",
                    help="sample shown before playback starts (default 0; negative counts from the end)")
     p.add_argument("--no-autoplay", action="store_true", help="do not start playing when the page loads")
     p.add_argument("--once", action="store_true", help="play once instead of looping")
-    p.add_argument("--port", type=_port, default=None, help="--serve: web port (default: first free from 7000)")
-    p.add_argument("--timeout", type=_seconds, default=None, metavar="SECONDS",
+    p.add_argument("--port", type=count("", 1, 65535, kind="integer port"), default=None, help="--serve: web port (default: first free from 7000)")
+    p.add_argument("--timeout", type=number("", positive=True, kind="number of seconds"), default=None, metavar="SECONDS",
                    help="--serve: stop after SECONDS (default: run until Ctrl-C)")
     p.set_defaults(func=run)
 
