@@ -23,7 +23,8 @@ __all__ = ["BracketTree", "lie_bracket", "bracket_from_tree", "tree_degree", "tr
 BracketTree = Union[int, tuple["BracketTree", "BracketTree"]]
 
 
-def _as_column(v: ca.SX, n: int, what: str) -> ca.SX:
+def as_column(v, n: int, what: str) -> ca.SX:
+    """``v`` as an (n, 1) SX column (a (1, n) row is transposed); ``what`` names it in the error."""
     v = ca.SX(v)
     if v.shape == (1, n) and n != 1:
         v = v.T
@@ -48,8 +49,8 @@ def lie_bracket(f: ca.SX, g: ca.SX, x: ca.SX) -> ca.SX:
     """
     x = ca.SX(x)
     n = x.numel()
-    f = _as_column(f, n, "first field")
-    g = _as_column(g, n, "second field")
+    f = as_column(f, n, "first field")
+    g = as_column(g, n, "second field")
     return ca.simplify(ca.mtimes(ca.jacobian(g, x), f) - ca.mtimes(ca.jacobian(f, x), g))
 
 
@@ -91,7 +92,7 @@ def bracket_from_tree(
             raise InvalidInputError(
                 f"generator index {tree} out of range; the system has {len(fields)} fields (0..{len(fields) - 1})"
             )
-        value = _as_column(fields[tree], ca.SX(x).numel(), f"field {tree}")
+        value = as_column(fields[tree], ca.SX(x).numel(), f"field {tree}")
     elif isinstance(tree, tuple) and len(tree) == 2:
         value = lie_bracket(
             bracket_from_tree(tree[0], fields, x, cache),

@@ -29,7 +29,7 @@ import casadi as ca
 import numpy as np
 
 from stratopt.errors import InvalidInputError
-from stratopt.lie.brackets import BracketTree, bracket_from_tree, tree_label
+from stratopt.lie.brackets import BracketTree, as_column, bracket_from_tree, tree_label
 from stratopt.lie.hall import hall_basis
 from stratopt.lie.zero import DEFAULT_ATOL, sample_points, zero_tests
 
@@ -98,15 +98,7 @@ def numeric_rank(
 
 
 def _columns(fields: Sequence[ca.SX], n: int) -> ca.SX:
-    cols = []
-    for i, g in enumerate(fields):
-        if not isinstance(g, ca.SX):
-            g = ca.SX(g)
-        if g.shape == (1, n) and n != 1:
-            g = g.T
-        if g.shape != (n, 1):
-            raise InvalidInputError(f"field {i} has shape {g.shape}; expected ({n}, 1)")
-        cols.append(g)
+    cols = [as_column(g, n, f"field {i}") for i, g in enumerate(fields)]
     return ca.horzcat(*cols) if cols else ca.SX(n, 0)
 
 

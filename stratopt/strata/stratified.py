@@ -42,6 +42,7 @@ import casadi as ca
 import numpy as np
 
 from stratopt.errors import InvalidInputError, SwitchingNotPossibleError
+from stratopt.lie.brackets import as_column
 from stratopt.lie.zero import DEFAULT_ATOL, ZeroTest, sample_points, zero_tests
 from stratopt.strata.driftless import DriftlessSystem
 
@@ -267,15 +268,6 @@ class BracketPair:
         )
 
 
-def _column(g, n: int, what: str) -> ca.SX:
-    g = ca.SX(g)
-    if g.shape == (1, n) and n != 1:
-        g = g.T
-    if g.shape != (n, 1):
-        raise InvalidInputError(f"{what} has shape {g.shape}; expected ({n}, 1)")
-    return g
-
-
 class StratifiedSystem:
     r"""A stratified control system (Definitions 1-4, Algorithm 1 step 1 of [HLP]_).
 
@@ -361,7 +353,7 @@ class StratifiedSystem:
                 raise InvalidInputError(f"stratum {s.name} has duplicate field names {names}")
             fields = []
             for f in s.fields:
-                expr = f.expr if isinstance(f.expr, ca.SX) and f.expr.shape == (n, 1) else _column(
+                expr = f.expr if isinstance(f.expr, ca.SX) and f.expr.shape == (n, 1) else as_column(
                     f.expr, n, f"field {f.name} of {s.name}"
                 )
                 fields.append(f if expr is f.expr else Field(f.name, expr, f.paper_name))
@@ -469,7 +461,7 @@ class StratifiedSystem:
 
     def lie_derivative(self, field: Field | ca.SX, k: int, order: int = 1) -> ca.SX:
         """:math:`L_g^{order} \\phi_k` as an SX scalar."""
-        g = field.expr if isinstance(field, Field) else _column(field, self.n, "field")
+        g = field.expr if isinstance(field, Field) else as_column(field, self.n, "field")
         if not 0 <= k < len(self.constraints):
             raise InvalidInputError(f"constraint index {k} out of range 0..{len(self.constraints) - 1}")
         d = self.constraints[k]
